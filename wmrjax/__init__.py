@@ -1,0 +1,57 @@
+"""wmrjax: a differentiable JAX simulator and gain tuner for slipping wheeled robots."""
+
+from wmrjax.control import AdaptiveGains, ControlOutput
+from wmrjax.divergence import DivergenceLimits, Reason
+from wmrjax.gains import Gains
+from wmrjax.plant import plant_derivative
+from wmrjax.robot import RobotParams, coriolis_matrix, mass_matrix
+from wmrjax.rollout import (
+    CostConfig,
+    Costs,
+    Trajectory,
+    simulate,
+    simulate_batch,
+    tracking_cost,
+    tracking_cost_batch,
+)
+from wmrjax.scenario import (
+    SampleRanges,
+    Scenario,
+    Sinusoid,
+    SlipProfile,
+    Target,
+    nominal_scenario,
+    paper_scenario,
+    sample_scenarios,
+    scenario_at,
+    stack_scenarios,
+)
+
+__all__ = [
+    "AdaptiveGains",
+    "ControlOutput",
+    "CostConfig",
+    "Costs",
+    "DivergenceLimits",
+    "Gains",
+    "Reason",
+    "RobotParams",
+    "SampleRanges",
+    "Scenario",
+    "Sinusoid",
+    "SlipProfile",
+    "Target",
+    "Trajectory",
+    "coriolis_matrix",
+    "mass_matrix",
+    "nominal_scenario",
+    "paper_scenario",
+    "plant_derivative",
+    "sample_scenarios",
+    "scenario_at",
+    "simulate",
+    "simulate_batch",
+    "stack_scenarios",
+    "tracking_cost",
+    "tracking_cost_batch",
+]

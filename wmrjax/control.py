@@ -1,0 +1,36 @@
+"""What every controller shares: its adaptive state and its output.
+
+A controller is a pure function
+``control(t, pose, wheel_speed, adaptive, gains, scenario) -> ControlOutput``
+that sees only measured quantities (time, pose, wheel speeds, its own state)
+and its model `scenario.estimate`; never the slips, the disturbance or the
+true robot. Its state evolves as d(adaptive)/dt = `ControlOutput.adaptive_rate`,
+integrated by the rollout together with the plant.
+"""
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+from jax import Array
+
+
+class AdaptiveGains(NamedTuple):
+    """The robust controller's online gains (constant zero for FL)."""
+
+    gamma_hat: Array  # () Γ̂, m/s: kinematic robust gain (bound on the slip term χ)
+    y_hat: Array  # () Ŷ, N·m: dynamic robust gain (bound on the lumped uncertainty d)
+
+    @classmethod
+    def zeros(cls, dtype=None) -> "AdaptiveGains":
+        """Both gains at 0: the paper's start."""
+        dtype = dtype or jnp.result_type(float)
+        return cls(jnp.zeros((), dtype), jnp.zeros((), dtype))
+
+
+class ControlOutput(NamedTuple):
+    """One evaluation of a controller."""
+
+    torque: Array  # (2,) N·m, (τ_R, τ_L)
+    adaptive_rate: AdaptiveGains  # d/dt of the adaptive gains
+    error: Array  # (2,) m, e = ζ - (C, 0)
+    s: Array  # (2,) rad/s, s = v - v_c

@@ -1,0 +1,34 @@
+"""The feedback-linearization baseline (ref. [8] under the paper's Remark 5).
+
+Outer law (15) without a robust term, v_c = h⁻¹(-Λe - R ṗ_D), and computed
+torque with the nominal model, τ = M̂(v̇_c - K s) + B̂(v) v. No slip
+measurements, so the same information as the robust controller.
+"""
+
+import jax.numpy as jnp
+from jax import Array
+
+from wmrjax.control import AdaptiveGains, ControlOutput
+from wmrjax.gains import Gains
+from wmrjax.kinematic_law import velocity_command_and_rate
+from wmrjax.robot import coriolis_force, mass_matrix
+from wmrjax.scenario import Scenario
+
+
+def control(
+    t: Array,
+    pose: Array,
+    wheel_speed: Array,
+    adaptive: AdaptiveGains,
+    gains: Gains,
+    scenario: Scenario,
+) -> ControlOutput:
+    """Computed torque on the robust controller's outer law without χ̂; K in 1/s here."""
+    est = scenario.estimate
+    zero = jnp.zeros_like(adaptive.gamma_hat)
+    v_c, v_c_dot, e = velocity_command_and_rate(t, pose, wheel_speed, zero, zero, gains, scenario)
+    s = wheel_speed - v_c
+    torque = mass_matrix(est) @ (v_c_dot - gains.k * s) + coriolis_force(
+        est, wheel_speed, wheel_speed
+    )
+    return ControlOutput(torque, AdaptiveGains(zero, zero), e, s)

@@ -1,0 +1,37 @@
+"""Boundary layers and dead-zone adaptation of the robust terms (29), (36).
+
+The paper's terms switch between x/‖x‖ outside a layer of width w and x/w
+inside, and freeze the adaptive gain inside. Both switches make the closed loop
+discontinuous: v̇_c (the derivative of v_c) jumps when ‖e‖ crosses ς, so the
+rollout and its loss would jump in the gains. This module uses differentiable
+versions with the same limits:
+
+* direction: x / sqrt(‖x‖² + w²), which is x/w at x = 0 and x/‖x‖ for ‖x‖ ≫ w;
+* dead zone: the adaptation rate is exactly 0 for ‖x‖ ≤ w (gain frozen) and
+  exactly ‖x‖ for ‖x‖ ≥ 2w, with a C¹ cubic blend between.
+
+Everything here is smooth enough to be differentiated twice (v̇_c and then the
+loss gradient) without NaN, including at x = 0.
+"""
+
+import jax.numpy as jnp
+from jax import Array
+
+
+def safe_norm(x: Array) -> Array:
+    """‖x‖ over the last axis, with gradient 0 (not NaN) at x = 0."""
+    sq = jnp.sum(x**2, axis=-1)
+    positive = sq > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
+
+
+def layer_direction(x: Array, width: Array) -> Array:
+    """x / sqrt(‖x‖² + width²): the smooth boundary-layer version of x/‖x‖."""
+    return x / jnp.sqrt(jnp.sum(x**2, axis=-1, keepdims=True) + width**2)
+
+
+def dead_zone_rate(x: Array, width: Array) -> Array:
+    """‖x‖ · blend(‖x‖/width - 1): 0 inside the layer, ‖x‖ beyond twice its width."""
+    norm = safe_norm(x)
+    u = jnp.clip(norm / width - 1.0, 0.0, 1.0)
+    return norm * u**2 * (3.0 - 2.0 * u)

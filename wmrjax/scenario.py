@@ -1,0 +1,230 @@
+"""Scenarios: wheel slips, disturbance torque, target motion, initial pose, models.
+
+A `Scenario` is a pytree of arrays describing one experiment. Batches are the
+same pytree with a leading axis on every leaf (`sample_scenarios`,
+`stack_scenarios`), ready for `jax.vmap(..., in_axes=(None, 0))`.
+"""
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+from wmrjax.robot import INERTIAL_FIELDS, RobotParams
+
+ESTIMATE_FACTOR = 0.8  # default controller model: 80 % of the true masses and inertias
+
+
+class SlipProfile(NamedTuple):
+    """Slip velocities (γ̇_R, γ̇_L, η̇), m/s, switched on for t_on < t < t_off.
+
+    value = bias + amp·sin(freq·t + phase) inside the window, 0 outside.
+    """
+
+    bias: Array  # (3,) m/s
+    amp: Array  # (3,) m/s
+    freq: Array  # (3,) rad/s
+    phase: Array  # (3,) rad
+    t_on: Array  # () s
+    t_off: Array  # () s; +inf for "never switched off"
+
+
+class Sinusoid(NamedTuple):
+    """bias + amp·sin(freq·t + phase), per channel (the disturbance τ_d in N·m)."""
+
+    bias: Array  # (2,)
+    amp: Array  # (2,)
+    freq: Array  # (2,) rad/s
+    phase: Array  # (2,) rad
+
+
+class Target(NamedTuple):
+    """Target point D: p_D(t) = p0 + vel·t + amp·sin(freq·t + phase), m."""
+
+    p0: Array  # (2,) m
+    vel: Array  # (2,) m/s
+    amp: Array  # (2,) m
+    freq: Array  # (2,) rad/s
+    phase: Array  # (2,) rad
+
+
+class Scenario(NamedTuple):
+    """One simulated experiment; the robot starts at rest at `pose0`."""
+
+    slip: SlipProfile
+    disturbance: Sinusoid
+    target: Target
+    pose0: Array  # (3,) (x_M m, y_M m, θ rad)
+    robot: RobotParams  # the true plant
+    estimate: RobotParams  # the controllers' model (M̂, B̂, geometry)
+
+
+def slip_at(slip: SlipProfile, t: Array) -> tuple[Array, Array]:
+    """Slip velocities (3,) m/s and their exact time derivatives (3,) m/s² at time t.
+
+    The switch at t_on / t_off is a step in velocity that adds no impulse to the
+    acceleration.
+    """
+    on = (t > slip.t_on) & (t < slip.t_off)
+    arg = slip.freq * t + slip.phase
+    vel = jnp.where(on, slip.bias + slip.amp * jnp.sin(arg), 0.0)
+    acc = jnp.where(on, slip.amp * slip.freq * jnp.cos(arg), 0.0)
+    return vel, acc
+
+
+def sinusoid_at(wave: Sinusoid, t: Array) -> Array:
+    """Value of a `Sinusoid` at time t."""
+    return wave.bias + wave.amp * jnp.sin(wave.freq * t + wave.phase)
+
+
+def target_at(target: Target, t: Array) -> tuple[Array, Array, Array]:
+    """Target position (2,) m, velocity (2,) m/s and acceleration (2,) m/s² at t."""
+    arg = target.freq * t + target.phase
+    pos = target.p0 + target.vel * t + target.amp * jnp.sin(arg)
+    vel = target.vel + target.amp * target.freq * jnp.cos(arg)
+    acc = -target.amp * target.freq**2 * jnp.sin(arg)
+    return pos, vel, acc
+
+
+def _array(x) -> Array:
+    return jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+def _robot_arrays(robot: RobotParams) -> RobotParams:
+    return RobotParams(*(_array(v) for v in robot))
+
+
+def paper_scenario() -> Scenario:
+    """Section 4 of the paper, exactly.
+
+    Slips [2 sin t, 1.5 cos 0.5t, 0.5] m/s for t > 2 s; τ_d = [3 + sin 0.5t,
+    2.5 + cos 0.4t] N·m; target x_D = 4 + 0.5t, y_D = -0.5 + 0.25t; robot at rest
+    at the origin with θ = 0; controller model at 80 % of the inertial parameters.
+    """
+    robot = RobotParams()
+    return Scenario(
+        slip=SlipProfile(
+            bias=_array([0.0, 0.0, 0.5]),
+            amp=_array([2.0, 1.5, 0.0]),
+            freq=_array([1.0, 0.5, 0.0]),
+            phase=_array([0.0, math.pi / 2, 0.0]),
+            t_on=_array(2.0),
+            t_off=_array(math.inf),
+        ),
+        disturbance=Sinusoid(
+            bias=_array([3.0, 2.5]),
+            amp=_array([1.0, 1.0]),
+            freq=_array([0.5, 0.4]),
+            phase=_array([0.0, math.pi / 2]),
+        ),
+        target=Target(
+            p0=_array([4.0, -0.5]),
+            vel=_array([0.5, 0.25]),
+            amp=_array([0.0, 0.0]),
+            freq=_array([0.0, 0.0]),
+            phase=_array([0.0, 0.0]),
+        ),
+        pose0=_array([0.0, 0.0, 0.0]),
+        robot=_robot_arrays(robot),
+        estimate=_robot_arrays(robot.scaled_inertia(ESTIMATE_FACTOR)),
+    )
+
+
+def nominal_scenario() -> Scenario:
+    """The paper's target and start with no slip, no disturbance and an exact model."""
+    paper = paper_scenario()
+    zero3, zero2 = jnp.zeros_like(paper.slip.bias), jnp.zeros_like(paper.disturbance.bias)
+    return paper._replace(
+        slip=paper.slip._replace(bias=zero3, amp=zero3),
+        disturbance=Sinusoid(zero2, zero2, zero2, zero2),
+        estimate=paper.robot,
+    )
+
+
+class SampleRanges(NamedTuple):
+    """Uniform ranges (low, high) that `sample_scenarios` draws from.
+
+    The defaults bracket the paper's Section 4 (whose values are given in brackets).
+    """
+
+    long_amp: tuple[float, float] = (0.5, 2.0)  # γ̇_R, γ̇_L amplitude, m/s [2, 1.5]
+    long_freq: tuple[float, float] = (0.3, 1.2)  # rad/s [1, 0.5]
+    lateral: tuple[float, float] = (-0.6, 0.6)  # η̇ bias, m/s [0.5]
+    t_on: tuple[float, float] = (1.0, 4.0)  # slip onset, s [2]
+    dist_bias: tuple[float, float] = (1.0, 4.0)  # τ_d bias per wheel, N·m [3, 2.5]
+    dist_amp: tuple[float, float] = (0.0, 1.5)  # τ_d amplitude, N·m [1, 1]
+    dist_freq: tuple[float, float] = (0.2, 1.0)  # rad/s [0.5, 0.4]
+    estimate_factor: tuple[float, float] = (0.6, 1.0)  # per inertial parameter [0.8]
+    target_speed: tuple[float, float] = (0.3, 0.8)  # m/s [0.56]
+    target_heading: tuple[float, float] = (0.0, 0.9)  # rad [0.46]
+
+
+def sample_scenarios(key: Array, n: int, ranges: SampleRanges = SampleRanges()) -> Scenario:
+    """Draw a batch of `n` scenarios around `paper_scenario()` (leading axis n).
+
+    Drawn independently per scenario: longitudinal slip amplitudes, frequencies
+    and phases (each wheel), lateral slip, onset time, disturbance bias,
+    amplitude, frequency and phase (each wheel), the controller model's factor
+    on each of the five inertial parameters, and the target's speed and heading.
+    The target starts where the paper's does, the robot at the origin, θ = 0.
+    """
+    if n < 1:
+        raise ValueError(f"n must be a positive number of scenarios, got {n}")
+    keys = iter(jax.random.split(key, 16))
+
+    def uniform(bounds, shape=()):
+        low, high = bounds
+        return jax.random.uniform(next(keys), (n, *shape), minval=low, maxval=high)
+
+    two_pi = (0.0, 2 * math.pi)
+    zeros = jnp.zeros((n, 1))
+    paper = paper_scenario()
+    speed, heading = uniform(ranges.target_speed), uniform(ranges.target_heading)
+    slip = SlipProfile(
+        bias=jnp.concatenate([jnp.zeros((n, 2)), uniform(ranges.lateral, (1,))], axis=1),
+        amp=jnp.concatenate([uniform(ranges.long_amp, (2,)), zeros], axis=1),
+        freq=jnp.concatenate([uniform(ranges.long_freq, (2,)), zeros], axis=1),
+        phase=jnp.concatenate([uniform(two_pi, (2,)), zeros], axis=1),
+        t_on=uniform(ranges.t_on),
+        t_off=jnp.full((n,), math.inf),
+    )
+    disturbance = Sinusoid(
+        bias=uniform(ranges.dist_bias, (2,)),
+        amp=uniform(ranges.dist_amp, (2,)),
+        freq=uniform(ranges.dist_freq, (2,)),
+        phase=uniform(two_pi, (2,)),
+    )
+    target = Target(
+        p0=jnp.broadcast_to(paper.target.p0, (n, 2)),
+        vel=jnp.stack([speed * jnp.cos(heading), speed * jnp.sin(heading)], axis=1),
+        amp=jnp.zeros((n, 2)),
+        freq=jnp.zeros((n, 2)),
+        phase=jnp.zeros((n, 2)),
+    )
+    robot = RobotParams(*(jnp.broadcast_to(v, (n,)) for v in paper.robot))
+    factors = uniform(ranges.estimate_factor, (len(INERTIAL_FIELDS),))
+    estimate = robot._replace(
+        **{name: getattr(robot, name) * factors[:, i] for i, name in enumerate(INERTIAL_FIELDS)}
+    )
+    return Scenario(
+        slip=slip,
+        disturbance=disturbance,
+        target=target,
+        pose0=jnp.zeros((n, 3)),
+        robot=robot,
+        estimate=estimate,
+    )
+
+
+def stack_scenarios(scenarios: list[Scenario]) -> Scenario:
+    """Stack single scenarios into a batch (leading axis)."""
+    if not scenarios:
+        raise ValueError("stack_scenarios needs at least one scenario")
+    return jax.tree.map(lambda *leaves: jnp.stack(leaves), *scenarios)
+
+
+def scenario_at(batch: Scenario, i: int) -> Scenario:
+    """The i-th scenario of a batch."""
+    return jax.tree.map(lambda leaf: leaf[i], batch)

@@ -1,0 +1,117 @@
+"""Argument checks at the edge, before tracing: bad input raises ValueError naming it.
+
+Values that are already tracers (inside a user's jit or vmap) cannot be read
+and are skipped; shapes are still checked where they are known.
+"""
+
+import math
+
+import jax
+import numpy as np
+
+from wmrjax.gains import Gains
+from wmrjax.scenario import Scenario, paper_scenario
+
+_GAIN_SHAPES = {"lam": (2,), "k": (2,), "h": (), "psi": (), "varsigma": (), "kappa": ()}
+_INF_ALLOWED = {"slip.t_off"}  # +inf means "never switched off"
+_NONNEGATIVE = {"robot.a", "estimate.a"}  # G may sit on the axle
+
+
+def _named_leaves(tree) -> list[tuple[str, object]]:
+    flat, _ = jax.tree_util.tree_flatten_with_path(tree)
+    return [(".".join(str(getattr(k, "name", k)) for k in path), leaf) for path, leaf in flat]
+
+
+def _concrete(leaf) -> np.ndarray | None:
+    if isinstance(leaf, jax.core.Tracer):
+        return None
+    return np.asarray(leaf)
+
+
+def _check_batch_shape(name, shape, expected, batch_ndim, batch_shape, what):
+    if len(shape) != batch_ndim + len(expected) or tuple(shape[batch_ndim:]) != expected:
+        raise ValueError(
+            f"{what}.{name} must have shape {('batch',) * batch_ndim + expected}, got {shape}"
+        )
+    if batch_shape is not None and tuple(shape[:batch_ndim]) != batch_shape:
+        raise ValueError(
+            f"{what}.{name} has batch shape {tuple(shape[:batch_ndim])}, but earlier fields "
+            f"have {batch_shape}: every field of a batch needs the same leading axes"
+        )
+    return tuple(shape[:batch_ndim])
+
+
+def check_gains(gains: Gains, batch_ndim: int = 0) -> None:
+    """Every gain must have its shape, be finite and be strictly positive."""
+    if not isinstance(gains, Gains):
+        raise ValueError(f"gains must be a wmrjax.Gains, got {type(gains).__name__}")
+    batch_shape = None
+    for name, leaf in zip(gains._fields, gains, strict=True):
+        batch_shape = _check_batch_shape(
+            name, np.shape(leaf), _GAIN_SHAPES[name], batch_ndim, batch_shape, "gains"
+        )
+        value = _concrete(leaf)
+        if value is not None and not (np.all(np.isfinite(value)) and np.all(value > 0)):
+            raise ValueError(f"gains.{name} must be finite and > 0, got {value}")
+
+
+def check_scenario(scenario: Scenario, batch_ndim: int = 0) -> None:
+    """Shapes as in `paper_scenario()`, no NaN, no inf (but slip.t_off), positive robots."""
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a wmrjax.Scenario, got {type(scenario).__name__}")
+    reference = dict(_named_leaves(paper_scenario()))
+    batch_shape = None
+    for name, leaf in _named_leaves(scenario):
+        batch_shape = _check_batch_shape(
+            name, np.shape(leaf), np.shape(reference[name]), batch_ndim, batch_shape, "scenario"
+        )
+        value = _concrete(leaf)
+        if value is None:
+            continue
+        if np.any(np.isnan(value)):
+            raise ValueError(f"scenario.{name} contains NaN")
+        if name in _INF_ALLOWED:
+            bad_inf = np.isneginf(value)
+        else:
+            bad_inf = np.isinf(value)
+        if np.any(bad_inf):
+            raise ValueError(f"scenario.{name} contains inf")
+        if name.startswith(("robot.", "estimate.")):
+            low_ok = value >= 0 if name in _NONNEGATIVE else value > 0
+            if not np.all(low_ok):
+                raise ValueError(f"scenario.{name} must be positive, got {value}")
+
+
+def check_timing(dt: float, t_final: float) -> int:
+    """dt > 0 and t_final ≥ dt, both plain finite numbers; returns round(t_final/dt)."""
+    for name, value in (("dt", dt), ("t_final", t_final)):
+        if isinstance(value, jax.core.Tracer) or not np.ndim(value) == 0:
+            raise ValueError(f"{name} must be a plain number (it fixes the number of steps)")
+        if not math.isfinite(float(value)):
+            raise ValueError(f"{name} must be finite, got {value}")
+    if dt <= 0:
+        raise ValueError(f"dt must be > 0, got {dt}")
+    if t_final < dt:
+        raise ValueError(f"t_final must be at least dt = {dt}, got {t_final}")
+    return int(round(t_final / dt))
+
+
+def check_cost(cost) -> None:
+    """Cost weights must be finite and non-negative."""
+    for name, leaf in zip(cost._fields, cost, strict=True):
+        value = _concrete(leaf)
+        if value is not None and not (np.all(np.isfinite(value)) and np.all(value >= 0)):
+            raise ValueError(f"cost.{name} must be finite and >= 0, got {value}")
+
+
+def check_call(
+    gains, scenario, controller, dt, t_final, controllers, *, cost=None, batch_ndim=0
+) -> int:
+    """All checks of a rollout call; returns the number of steps."""
+    if controller not in controllers:
+        raise ValueError(f"controller must be one of {sorted(controllers)}, got {controller!r}")
+    check_gains(gains)
+    check_scenario(scenario, batch_ndim)
+    if cost is not None:
+        check_cost(cost)
+    return check_timing(dt, t_final)
