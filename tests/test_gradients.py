@@ -1,8 +1,8 @@
 """Gradients of the tracking cost w.r.t. all eight gain entries."""
 
 import jax
-import jax.test_util
 import jax.numpy as jnp
+import jax.test_util
 import numpy as np
 import pytest
 

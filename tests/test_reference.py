@@ -18,7 +18,9 @@ def _smooth_scenario():
         bias=jnp.array([0.0, 0.0, 0.1]), amp=jnp.array([0.3, 0.2, 0.0]), t_on=jnp.asarray(-1.0)
     )
     target = sc.target._replace(
-        p0=jnp.array([2.0, -0.5]), amp=jnp.array([0.5, 0.5]), freq=jnp.array([0.5, 0.5]),
+        p0=jnp.array([2.0, -0.5]),
+        amp=jnp.array([0.5, 0.5]),
+        freq=jnp.array([0.5, 0.5]),
         phase=jnp.array([0.0, np.pi / 2]),
     )
     return sc._replace(slip=slip, target=target)
@@ -41,8 +43,14 @@ def test_rk4_rollout_matches_dop853():
 
     y0 = np.zeros(9)
     y0[:3] = np.asarray(sc.pose0)
-    sol = solve_ivp(lambda t, y: np.asarray(rhs(t, jnp.asarray(y))), (0.0, t_final), y0,
-                    method="DOP853", rtol=1e-10, atol=1e-12)
+    sol = solve_ivp(
+        lambda t, y: np.asarray(rhs(t, jnp.asarray(y))),
+        (0.0, t_final),
+        y0,
+        method="DOP853",
+        rtol=1e-10,
+        atol=1e-12,
+    )
     assert sol.success
     ref = sol.y[:, -1]
     np.testing.assert_allclose(tr.pose[-1], ref[:3], atol=1e-6)

@@ -36,7 +36,9 @@ def test_fl_baseline_diverges_on_the_paper_scenario_and_is_flagged(paper_runs):
     for leaf in (tr.pose, tr.error, tr.s, tr.torque, tr.wheel_speed):
         assert np.all(np.isfinite(leaf))
     frozen = tr.t >= float(tr.t_diverged)
-    np.testing.assert_array_equal(tr.pose[frozen], np.broadcast_to(tr.pose[frozen][0], tr.pose[frozen].shape))
+    np.testing.assert_array_equal(
+        tr.pose[frozen], np.broadcast_to(tr.pose[frozen][0], tr.pose[frozen].shape)
+    )
 
 
 @pytest.mark.parametrize("controller", ["robust", "fl"])
@@ -86,7 +88,10 @@ def test_vmap_over_scenarios_equals_a_loop():
 
 def test_vmap_over_gains_equals_a_loop():
     sc = w.paper_scenario()
-    gains = [w.Gains.paper(), w.Gains.paper()._replace(h=jnp.asarray(8.0), lam=jnp.array([3.0, 1.5]))]
+    gains = [
+        w.Gains.paper(),
+        w.Gains.paper()._replace(h=jnp.asarray(8.0), lam=jnp.array([3.0, 1.5])),
+    ]
     stacked = jax.tree.map(lambda *x: jnp.stack(x), *gains)
     batched = jax.vmap(lambda g: w.tracking_cost(g, sc, t_final=2.5).loss)(stacked)
     for i, g in enumerate(gains):

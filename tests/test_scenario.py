@@ -27,7 +27,9 @@ def test_paper_scenario_is_section_4():
 
 def test_slip_and_target_derivatives_are_exact():
     sc = paper_scenario()._replace(
-        target=paper_scenario().target._replace(amp=jnp.array([1.0, 2.0]), freq=jnp.array([0.3, 0.7]))
+        target=paper_scenario().target._replace(
+            amp=jnp.array([1.0, 2.0]), freq=jnp.array([0.3, 0.7])
+        )
     )
     t = jnp.asarray(5.3)
     _, acc = slip_at(sc.slip, t)

@@ -24,9 +24,10 @@ def test_bad_gains_name_the_field(field, value):
         w.simulate(gains, w.paper_scenario(), t_final=0.01)
 
 
-@pytest.mark.parametrize(("dt", "t_final", "name"), [(0.0, 1.0, "dt"), (-1e-3, 1.0, "dt"),
-                                                     (1e-3, 1e-4, "t_final"),
-                                                     (math.inf, 1.0, "dt")])
+@pytest.mark.parametrize(
+    ("dt", "t_final", "name"),
+    [(0.0, 1.0, "dt"), (-1e-3, 1.0, "dt"), (1e-3, 1e-4, "t_final"), (math.inf, 1.0, "dt")],
+)
 def test_bad_timing(dt, t_final, name):
     with pytest.raises(ValueError, match=name):
         w.tracking_cost(w.Gains.paper(), w.paper_scenario(), dt=dt, t_final=t_final)

@@ -33,7 +33,7 @@ CONTROLLERS = {"robust": robust.control, "fl": feedback_linearization.control}
 class CostConfig(NamedTuple):
     """How a rollout is scored (a pytree: may be traced, e.g. swept with vmap)."""
 
-    effort_weight: float = 1e-5  # 1/(N·m)²: weight of ∫‖τ‖²dt (N·m)²s against ∫‖e‖²dt m²s
+    effort_weight: float = 1e-6  # 1/(N·m)²: weight of ∫‖τ‖²dt (N·m)²s against ∫‖e‖²dt m²s
     error_start: float = 0.0  # s: ∫‖e‖²dt counts from this time (skip the initial transient)
     divergence_penalty: float = 25.0  # m²: loss per second of horizon left at divergence
 

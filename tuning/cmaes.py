@@ -1,0 +1,60 @@
+"""Black-box baseline: CMA-ES (package `cma`) on the same log-parameters and objective."""
+
+import cma
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tuning.objective import Horizon, batch_loss
+from tuning.params import Bounds
+from tuning.tuner import Method, StepInfo
+from wmrjax import CostConfig
+
+
+def cmaes_method(
+    cost: CostConfig,
+    horizon: Horizon,
+    *,
+    sigma0: float,
+    popsize: int | None,
+    bounds: Bounds | None,
+    seed: int,
+) -> Method:
+    """CMA-ES as a `Method`: each population is scored in one call vmapped over gains."""
+
+    @jax.jit
+    def population_loss(thetas, scenarios):
+        losses = jax.vmap(lambda th: batch_loss(th, scenarios, cost, horizon))(thetas)
+        return losses[0], jnp.sum(losses[1].diverged, axis=1)
+
+    def init(theta0):
+        options = {"seed": seed + 1, "verbose": -9}  # cma treats seed 0 as "random"
+        if popsize:
+            options["popsize"] = popsize
+        if bounds is not None:
+            low, high = bounds.log_arrays()
+            options["bounds"] = [list(low), list(high)]
+        return cma.CMAEvolutionStrategy(np.asarray(theta0, dtype=float), sigma0, options)
+
+    def step(es, scenarios):
+        candidates = np.asarray(es.ask())
+        losses, n_div = population_loss(jnp.asarray(candidates), scenarios)
+        losses = np.asarray(losses)
+        # a non-finite loss (should not happen: divergence is penalised) ranks last
+        finite = np.where(np.isfinite(losses), losses, np.inf)
+        es.tell(list(candidates), list(np.nan_to_num(finite, posinf=1e300)))
+        info = StepInfo(
+            loss=float(finite.min()),
+            grad_norm=float("nan"),
+            skipped=0,
+            diverged=int(n_div[np.argmin(finite)]),
+            rollouts=len(candidates) * int(jax.tree.leaves(scenarios)[0].shape[0]),
+        )
+        return es, info
+
+    return Method(
+        name="cmaes",
+        init=init,
+        step=step,
+        params=lambda es: jnp.asarray(es.result.xfavorite),
+    )

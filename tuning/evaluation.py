@@ -1,0 +1,63 @@
+"""Held-out evaluation: a fixed batch plus the paper's scenario, for either controller."""
+
+import functools
+
+import jax
+import numpy as np
+
+from tuning.objective import Horizon, batch_costs, rms_torque
+from tuning.params import to_gains
+from wmrjax import (
+    CostConfig,
+    Gains,
+    Scenario,
+    paper_scenario,
+    sample_scenarios,
+    scenario_at,
+    simulate,
+    stack_scenarios,
+)
+
+
+def heldout_batch(seed: int, n: int) -> Scenario:
+    """n sampled scenarios (seed) with `paper_scenario()` appended as the last entry."""
+    sampled = sample_scenarios(jax.random.PRNGKey(seed), n)
+    parts = [scenario_at(sampled, i) for i in range(n)] + [paper_scenario()]
+    return stack_scenarios(parts)
+
+
+@functools.partial(jax.jit, static_argnames=("horizon", "controller"))
+def _costs(gains, scenarios, cost, horizon, controller):
+    return batch_costs(gains, scenarios, cost, horizon, controller)
+
+
+def evaluate(
+    gains: Gains, heldout: Scenario, cost: CostConfig, horizon: Horizon, controller: str = "robust"
+) -> dict:
+    """Losses on the held-out batch (all but the last entry) and the paper scenario (last)."""
+    costs = jax.tree.map(np.asarray, _costs(gains, heldout, cost, horizon, controller))
+    rms = np.asarray(rms_torque(costs, horizon))
+    return {
+        "heldout_loss": float(costs.loss[:-1].mean()),
+        "heldout_error": float(costs.error[:-1].mean()),
+        "heldout_rms_torque": float(rms[:-1].mean()),
+        "heldout_diverged": int(costs.diverged[:-1].sum()),
+        "paper_loss": float(costs.loss[-1]),
+        "paper_error": float(costs.error[-1]),
+        "paper_rms_torque": float(rms[-1]),
+        "paper_diverged": bool(costs.diverged[-1]),
+        "per_scenario_loss": [float(x) for x in costs.loss[:-1]],
+        "per_scenario_diverged": [bool(x) for x in costs.diverged[:-1]],
+    }
+
+
+def evaluate_theta(theta, heldout, cost, horizon) -> dict:
+    """`evaluate` of the robust controller at log-parameters theta."""
+    return evaluate(to_gains(theta), heldout, cost, horizon)
+
+
+def paper_run(gains: Gains, dt: float, t_final: float = 20.0):
+    """The paper scenario over its 20 s with the robust controller, and max ‖e‖ after 10 s."""
+    traj = simulate(gains, paper_scenario(), dt=dt, t_final=t_final)
+    late = np.linalg.norm(np.asarray(traj.error)[np.asarray(traj.t) > 10.0], axis=1)
+    return traj, float(late.max()) if late.size else float("nan")

@@ -1,0 +1,93 @@
+"""The shared tuning loop: steps, periodic held-out evaluation, history, checkpoints."""
+
+import pickle
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from tuning.params import NAMES
+from tuning.tuner import Method
+
+CHECKPOINT = "checkpoint_{}.pkl"
+
+
+def _gain_columns(theta) -> dict:
+    return {name: float(v) for name, v in zip(NAMES, np.exp(np.asarray(theta)), strict=True)}
+
+
+def _progress(method: str, row: dict) -> str:
+    gains = " ".join(f"{n}={row[n]:.3g}" for n in NAMES)
+    held = f" heldout {row['heldout_loss']:.4f}" if "heldout_loss" in row else ""
+    grad = "" if np.isnan(row["grad_norm"]) else f" |g| {row['grad_norm']:.2e}"
+    return (
+        f"[{method}] it {row['iteration']:3d} loss {row['loss']:.4f}{held}{grad} "
+        f"div {row['diverged']} skip {row['skipped']} | {gains} | {row['elapsed_s']:.1f}s"
+    )
+
+
+def run(
+    method: Method,
+    theta0,
+    *,
+    iterations: int,
+    train_batch: Callable[[int], object],
+    evaluate: Callable[[object], dict],
+    eval_every: int,
+    checkpoint_every: int,
+    out_dir: Path,
+    resume: bool = False,
+    log: Callable[[str], None] = print,
+) -> tuple[object, list[dict]]:
+    """Run `iterations` steps of `method`; returns (final theta, history rows).
+
+    Row 0 is the evaluation of theta0. With `resume`, the latest checkpoint of
+    this method in out_dir is restored and the run continues where it stopped.
+    """
+    path = out_dir / CHECKPOINT.format(method.name)
+    if resume and path.exists():
+        with open(path, "rb") as f:
+            saved = pickle.load(f)
+        state, start, history = saved["state"], saved["iteration"], saved["history"]
+        log(f"[{method.name}] resumed from {path} at iteration {start}")
+    else:
+        state, start = method.init(theta0), 0
+        first = {
+            "iteration": 0,
+            "loss": float("nan"),
+            "grad_norm": float("nan"),
+            "skipped": 0,
+            "diverged": 0,
+            "rollouts": 0,
+            "elapsed_s": 0.0,
+        }
+        history = [{**first, **_gain_columns(theta0), **_scalars(evaluate(theta0))}]
+    elapsed0 = history[-1]["elapsed_s"]
+    rollouts = history[-1]["rollouts"]
+    clock = time.perf_counter()
+    for it in range(start, iterations):
+        state, info = method.step(state, train_batch(it))
+        rollouts += info.rollouts
+        theta = method.params(state)
+        row = {"iteration": it + 1, **info._asdict(), "rollouts": rollouts}
+        if (it + 1) % eval_every == 0 or it + 1 == iterations:
+            row.update(_scalars(evaluate(theta)))
+        row["elapsed_s"] = elapsed0 + time.perf_counter() - clock
+        row.update(_gain_columns(theta))
+        history.append(row)
+        log(_progress(method.name, row))
+        if checkpoint_every and (it + 1) % checkpoint_every == 0:
+            _save(path, {"state": state, "iteration": it + 1, "history": history})
+    return method.params(state), history
+
+
+def _scalars(evaluation: dict) -> dict:
+    return {k: v for k, v in evaluation.items() if not isinstance(v, list)}
+
+
+def _save(path: Path, payload: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "wb") as f:
+        pickle.dump(payload, f)
+    tmp.replace(path)
