@@ -161,6 +161,7 @@ def tune(args, out: Path, versions: dict) -> dict:
             "best_heldout": best,
             "gradient_to_reach_cmaes_best": _reach(histories["gradient"], best["cmaes"]),
             "cmaes_to_reach_gradient_best": _reach(histories["cmaes"], best["gradient"]),
+            "own_best_at": {name: _reach(h, best[name]) for name, h in histories.items()},
         }
         print("comparison:", comparison)
 
