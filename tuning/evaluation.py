@@ -3,6 +3,7 @@
 import functools
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from tuning.objective import Horizon, batch_costs, rms_torque
@@ -13,17 +14,14 @@ from wmrjax import (
     Scenario,
     paper_scenario,
     sample_scenarios,
-    scenario_at,
     simulate,
-    stack_scenarios,
 )
 
 
 def heldout_batch(seed: int, n: int) -> Scenario:
     """n sampled scenarios (seed) with `paper_scenario()` appended as the last entry."""
     sampled = sample_scenarios(jax.random.PRNGKey(seed), n)
-    parts = [scenario_at(sampled, i) for i in range(n)] + [paper_scenario()]
-    return stack_scenarios(parts)
+    return jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), sampled, paper_scenario())
 
 
 @functools.partial(jax.jit, static_argnames=("horizon", "controller"))

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import jax
 import jaxlib
+import numpy as np
 import optax
 
 from tuning.cmaes import cmaes_method
@@ -77,8 +78,13 @@ def tune(args, out: Path, versions: dict) -> dict:
             return first_batch
         return sample_scenarios(jax.random.fold_in(key, iteration), args.batch_size)
 
+    evaluations = {}  # theta bytes -> evaluation: the harness and the report ask for the same ones
+
     def heldout_eval(theta):
-        return evaluate_theta(theta, heldout, cost, horizon)
+        key = np.asarray(theta).tobytes()
+        if key not in evaluations:
+            evaluations[key] = evaluate_theta(theta, heldout, cost, horizon)
+        return evaluations[key]
 
     train_loss = jax.jit(lambda th: batch_loss(th, first_batch, cost, horizon)[0])
     before = {
