@@ -13,6 +13,8 @@ import time
 import jax
 import numpy as np
 
+from wmrjax.devices import configure_cpu
+
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(
@@ -24,6 +26,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--t-final", type=float, default=20.0, help="s (default: %(default)s)")
     parser.add_argument("--repeats", type=int, default=5, help="timed runs (default: %(default)s)")
     args = parser.parse_args(argv)
+    configure_cpu(strict=False)
     jax.config.update("jax_enable_x64", True)
     import wmrjax as w
 

@@ -7,9 +7,10 @@ from scipy.integrate import solve_ivp
 
 import wmrjax as w
 from wmrjax.control import AdaptiveGains
-from wmrjax.plant import plant_derivative
+from wmrjax.plant import plant_rates
 from wmrjax.robust import control
 from wmrjax.rollout import LoopState, closed_loop
+from wmrjax.signals import signals_at
 
 
 def _smooth_scenario():
@@ -30,7 +31,7 @@ def test_rk4_rollout_matches_dop853():
     gains, sc, t_final = w.Gains.paper(), _smooth_scenario(), 5.0
     tr = w.simulate(gains, sc, t_final=t_final)
     assert not tr.diverged
-    f = closed_loop(control, plant_derivative)
+    f = closed_loop(control, plant_rates)
     args = (gains, sc, w.CostConfig())
 
     def unpack(y):
@@ -38,7 +39,7 @@ def test_rk4_rollout_matches_dop853():
 
     @jax.jit
     def rhs(t, y):
-        dy, _ = f(t, unpack(y), args)
+        dy, _ = f(signals_at(sc, t), unpack(y), args)
         return jnp.concatenate([jnp.ravel(x) for x in jax.tree.leaves(dy)])
 
     y0 = np.zeros(9)

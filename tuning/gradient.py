@@ -8,6 +8,7 @@ from tuning.objective import Horizon, batch_loss
 from tuning.params import Bounds, project
 from tuning.tuner import Method, StepInfo
 from wmrjax import CostConfig
+from wmrjax.devices import replicate
 
 
 def make_optimizer(learning_rate: float, clip_norm: float, max_bad_steps: int):
@@ -79,7 +80,7 @@ def gradient_method(
 
     return Method(
         name="gradient",
-        init=lambda theta: (theta, optimizer.init(theta)),
+        init=lambda theta: replicate((theta, optimizer.init(theta))),
         step=step,
         params=lambda state: state[0],
     )

@@ -2,12 +2,11 @@
 
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 
 from tuning.params import to_gains
-from wmrjax import CostConfig, Costs, Gains, Scenario, tracking_cost
+from wmrjax import CostConfig, Costs, Gains, Scenario, tracking_cost_batch
 
 
 class Horizon(NamedTuple):
@@ -24,14 +23,10 @@ def batch_costs(
     horizon: Horizon,
     controller: str = "robust",
 ) -> Costs:
-    """Per-scenario `Costs` (leading axis = batch)."""
-
-    def one(scenario):
-        return tracking_cost(
-            gains, scenario, cost, controller=controller, dt=horizon.dt, t_final=horizon.t_final
-        )
-
-    return jax.vmap(one)(scenarios)
+    """Per-scenario `Costs` (leading axis = batch), the batch split over all devices."""
+    return tracking_cost_batch(
+        gains, scenarios, cost, controller=controller, dt=horizon.dt, t_final=horizon.t_final
+    )
 
 
 def batch_loss(theta: Array, scenarios: Scenario, cost: CostConfig, horizon: Horizon):

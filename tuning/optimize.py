@@ -20,6 +20,8 @@ from pathlib import Path
 
 import jax
 
+from wmrjax.devices import configure_cpu
+
 DEFAULTS = dict(
     method="gradient",  # the differentiable tuner; "cmaes" or "both" for the baseline
     iterations=40,  # Adam steps
@@ -35,7 +37,8 @@ DEFAULTS = dict(
     t_final=8.0,  # s: horizon of training and held-out rollouts
     dt=1e-3,  # s: RK4 step
     fixed_batch=False,  # True: the same training batch every step
-    grad_mode="rev",  # "fwd": forward mode, 8 tangents, memory independent of horizon
+    grad_mode="fwd",  # forward mode, 8 tangents: no memory for the horizon, and on CPU with
+    # whole loops compiled as one kernel (wmrjax.devices.configure_cpu) about 10× faster than "rev"
     init_gains=None,  # JSON path; None: Gains.paper()
     bounds=True,  # clip log-gains into tuning.params.Bounds()
     eval_every=5,  # held-out evaluation every k iterations
@@ -233,6 +236,7 @@ def main(argv=None) -> dict:
         saved = json.loads((out / "config.json").read_text())
         args = argparse.Namespace(**{**saved, "resume": True, "out": str(out)})
     _check_args(args)
+    configure_cpu(strict=False)  # every core a device, whole loops as one kernel; before any array
     jax.config.update("jax_enable_x64", not args.float32)
     from tuning.run import tune  # after the precision is set
 

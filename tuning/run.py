@@ -16,6 +16,7 @@ from tuning.objective import Horizon, batch_loss
 from tuning.outputs import plot_losses, plot_paper_tracking, write_history, write_json
 from tuning.params import Bounds, project, to_gains, to_vector
 from wmrjax import CostConfig, Gains, sample_scenarios
+from wmrjax.devices import replicate
 from wmrjax.validation import check_gains
 
 DT_CHECK_TOLERANCE = 0.02  # relative change of the held-out loss at dt/4 that flags an artefact
@@ -67,7 +68,7 @@ def tune(args, out: Path, versions: dict) -> dict:
     bounds = Bounds() if args.bounds else None
     gains0 = Gains.load(args.init_gains) if args.init_gains else Gains.paper()
     check_gains(gains0)
-    theta0 = project(to_vector(gains0), bounds)
+    theta0 = replicate(project(to_vector(gains0), bounds))  # one placement: compile once
     heldout_seed = args.seed + 1000 if args.heldout_seed is None else args.heldout_seed
     heldout = heldout_batch(heldout_seed, args.heldout_size)
     key = jax.random.PRNGKey(args.seed)

@@ -3,7 +3,7 @@
 from wmrjax.control import AdaptiveGains, ControlOutput
 from wmrjax.divergence import DivergenceLimits, Reason
 from wmrjax.gains import Gains
-from wmrjax.plant import plant_derivative
+from wmrjax.plant import plant_derivative, plant_rates
 from wmrjax.robot import RobotParams, coriolis_matrix, mass_matrix
 from wmrjax.rollout import (
     CostConfig,
@@ -26,6 +26,7 @@ from wmrjax.scenario import (
     scenario_at,
     stack_scenarios,
 )
+from wmrjax.signals import Signals, TargetState, signals_at
 
 __all__ = [
     "AdaptiveGains",
@@ -38,17 +39,21 @@ __all__ = [
     "RobotParams",
     "SampleRanges",
     "Scenario",
+    "Signals",
     "Sinusoid",
     "SlipProfile",
     "Target",
+    "TargetState",
     "Trajectory",
     "coriolis_matrix",
     "mass_matrix",
     "nominal_scenario",
     "paper_scenario",
     "plant_derivative",
+    "plant_rates",
     "sample_scenarios",
     "scenario_at",
+    "signals_at",
     "simulate",
     "simulate_batch",
     "stack_scenarios",

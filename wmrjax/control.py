@@ -1,10 +1,11 @@
 """What every controller shares: its adaptive state and its output.
 
 A controller is a pure function
-``control(t, pose, wheel_speed, adaptive, gains, scenario) -> ControlOutput``
-that sees only measured quantities (time, pose, wheel speeds, its own state)
-and its model `scenario.estimate`; never the slips, the disturbance or the
-true robot. Its state evolves as d(adaptive)/dt = `ControlOutput.adaptive_rate`,
+``control(target, pose, wheel_speed, adaptive, gains, model) -> ControlOutput``
+that sees only the known target motion (`wmrjax.signals.TargetState`), measured
+quantities (pose, wheel speeds, its own state) and its robot model (the
+scenario's `estimate`); never the slips, the disturbance or the true robot.
+Its state evolves as d(adaptive)/dt = `ControlOutput.adaptive_rate`,
 integrated by the rollout together with the plant.
 """
 

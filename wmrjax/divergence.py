@@ -8,7 +8,9 @@ import jax.numpy as jnp
 from jax import Array
 
 from wmrjax.kinematic_law import target_in_body, tracking_error
-from wmrjax.scenario import Scenario
+from wmrjax.plant import heading
+from wmrjax.robot import RobotParams
+from wmrjax.signals import Signals
 
 
 class Reason(enum.IntEnum):
@@ -31,16 +33,19 @@ class DivergenceLimits(NamedTuple):
 
 
 def health(
-    t: Array,
+    signals: Signals,
     pose: Array,
     wheel_speed: Array,
     adaptive,
-    scenario: Scenario,
+    model: RobotParams,
     limits: DivergenceLimits,
 ) -> Array:
-    """Reason code (int32) for a closed-loop state at time t; Reason.NONE if healthy."""
-    zeta, _ = target_in_body(t, pose, scenario)
-    error = tracking_error(zeta, scenario.estimate)
+    """Reason code (int32) of a closed-loop state; Reason.NONE if healthy.
+
+    signals: the time-only inputs at the state's time; model: the controller's robot model.
+    """
+    zeta, _ = target_in_body(signals.target, pose, heading(pose[2], signals.t))
+    error = tracking_error(zeta, model)
     leaves = [pose, wheel_speed, *jax.tree.leaves(adaptive)]
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
     state_bound = (jnp.max(jnp.abs(wheel_speed)) > limits.wheel_speed_max) | (

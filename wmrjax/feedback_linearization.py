@@ -11,24 +11,27 @@ from jax import Array
 from wmrjax.control import AdaptiveGains, ControlOutput
 from wmrjax.gains import Gains
 from wmrjax.kinematic_law import velocity_command_and_rate
-from wmrjax.robot import coriolis_force, mass_matrix
-from wmrjax.scenario import Scenario
+from wmrjax.plant import heading
+from wmrjax.robot import RobotParams, coriolis_force, mass_apply
+from wmrjax.signals import TargetState
 
 
 def control(
-    t: Array,
+    target: TargetState,
     pose: Array,
     wheel_speed: Array,
     adaptive: AdaptiveGains,
     gains: Gains,
-    scenario: Scenario,
+    model: RobotParams,
 ) -> ControlOutput:
     """Computed torque on the robust controller's outer law without χ̂; K in 1/s here."""
-    est = scenario.estimate
     zero = jnp.zeros_like(adaptive.gamma_hat)
-    v_c, v_c_dot, e = velocity_command_and_rate(t, pose, wheel_speed, zero, zero, gains, scenario)
+    pose_heading = heading(pose[2], gains.kappa)
+    v_c, v_c_dot, e = velocity_command_and_rate(
+        target, pose, wheel_speed, zero, zero, gains, model, pose_heading
+    )
     s = wheel_speed - v_c
-    torque = mass_matrix(est) @ (v_c_dot - gains.k * s) + coriolis_force(
-        est, wheel_speed, wheel_speed
+    torque = mass_apply(model, v_c_dot - gains.k * s) + coriolis_force(
+        model, wheel_speed, wheel_speed
     )
     return ControlOutput(torque, AdaptiveGains(zero, zero), e, s)

@@ -11,25 +11,30 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from wmrjax.fusion import materialize
 from wmrjax.gains import Gains
 from wmrjax.layers import layer_direction
-from wmrjax.plant import pose_rate
+from wmrjax.plant import heading, pose_rate
 from wmrjax.robot import RobotParams
-from wmrjax.scenario import Scenario, target_at
+from wmrjax.signals import TargetState
 
 ZETA1_GUARD = 1e-3  # m: |ζ1| floor inside h⁻¹, so a singular h gives large, finite commands
 
 
-def _rotate_into_body(theta: Array, vec: Array) -> Array:
-    """R(θ) vec with R = [[cos, sin], [-sin, cos]] (world → body frame)."""
-    cos, sin = jnp.cos(theta), jnp.sin(theta)
+def _rotate_into_body(heading: tuple[Array, Array], vec: Array) -> Array:
+    """R(θ) vec, R = [[cos, sin], [-sin, cos]] (world → body); heading = (cos θ, sin θ)."""
+    cos, sin = heading
     return jnp.stack([cos * vec[0] + sin * vec[1], -sin * vec[0] + cos * vec[1]])
 
 
-def target_in_body(t: Array, pose: Array, scenario: Scenario) -> tuple[Array, Array]:
-    """(ζ, R ṗ_D): target position (2,) m and velocity (2,) m/s in the body frame (13)."""
-    p_d, v_d, _ = target_at(scenario.target, t)
-    return _rotate_into_body(pose[2], p_d - pose[:2]), _rotate_into_body(pose[2], v_d)
+def target_in_body(
+    target: TargetState, pose: Array, heading: tuple[Array, Array]
+) -> tuple[Array, Array]:
+    """(ζ, R ṗ_D): target position (2,) m and velocity (2,) m/s in the body frame (13).
+
+    heading: (cos θ, sin θ) of the pose (`wmrjax.plant.heading`).
+    """
+    return _rotate_into_body(heading, target.pos - pose[:2]), _rotate_into_body(heading, target.vel)
 
 
 def tracking_error(zeta: Array, robot: RobotParams) -> Array:
@@ -47,31 +52,41 @@ def solve_h(zeta: Array, rhs: Array, robot: RobotParams) -> Array:
     return jnp.stack([total + diff, total - diff]) / 2
 
 
-def velocity_command(t: Array, pose: Array, gamma_hat: Array, gains: Gains, scenario: Scenario):
+def velocity_command(
+    target: TargetState, pose: Array, gamma_hat: Array, gains: Gains, model: RobotParams
+):
     """v_c of (15) with the robust term χ̂ of (29): returns (v_c (2,) rad/s, e (2,) m)."""
-    est = scenario.estimate
-    zeta, target_vel = target_in_body(t, pose, scenario)
-    e = tracking_error(zeta, est)
+    zeta, target_vel = target_in_body(target, pose, heading(pose[2], gains.kappa))
+    e = tracking_error(zeta, model)
+    zeta, target_vel, e = materialize((zeta, target_vel, e), gains.kappa)
     chi_hat = gamma_hat * layer_direction(e, gains.varsigma)
-    return solve_h(zeta, -gains.lam * e - target_vel - chi_hat, est), e
+    rhs = materialize(-gains.lam * e - target_vel - chi_hat, gains.kappa)
+    return solve_h(zeta, rhs, model), e
 
 
 def velocity_command_and_rate(
-    t: Array,
+    target: TargetState,
     pose: Array,
     wheel_speed: Array,
     gamma_hat: Array,
     gamma_rate: Array,
     gains: Gains,
-    scenario: Scenario,
+    model: RobotParams,
+    pose_heading: tuple[Array, Array],
 ) -> tuple[Array, Array, Array]:
-    """(v_c, v̇_c, e): the command, its exact time derivative (rad/s²) and the error."""
-    pose_dot = pose_rate(pose, wheel_speed, jnp.zeros_like(pose), scenario.estimate)
+    """(v_c, v̇_c, e): the command, its exact time derivative (rad/s²) and the error.
 
-    def command(t_, pose_, gamma_):
-        return velocity_command(t_, pose_, gamma_, gains, scenario)
+    model: the controller's robot model (its geometry enters h and the kinematics);
+    pose_heading: (cos θ, sin θ) of the pose.
+    """
+    pose_dot = pose_rate(wheel_speed, jnp.zeros_like(pose), model, pose_heading)
+
+    def command(pose_, gamma_, pos_, vel_):
+        return velocity_command(TargetState(pos_, vel_, target.acc), pose_, gamma_, gains, model)
 
     (v_c, e), (v_c_dot, _) = jax.jvp(
-        command, (t, pose, gamma_hat), (jnp.ones_like(t), pose_dot, gamma_rate)
+        command,
+        (pose, gamma_hat, target.pos, target.vel),
+        (pose_dot, gamma_rate, target.vel, target.acc),
     )
     return v_c, v_c_dot, e

@@ -53,6 +53,12 @@ def mass_matrix(robot: RobotParams) -> Array:
     return jnp.stack([jnp.stack([m11, m12]), jnp.stack([m12, m11])])
 
 
+def mass_apply(robot: RobotParams, accel: Array) -> Array:
+    """M accel for a (2,) wheel acceleration, N·m, without forming M."""
+    m11, m12 = mass_entries(robot)
+    return jnp.stack([m11 * accel[0] + m12 * accel[1], m12 * accel[0] + m11 * accel[1]])
+
+
 def mass_solve(robot: RobotParams, force: Array) -> Array:
     """M⁻¹ force for a (2,) wheel torque, in closed form (M is 2×2 symmetric)."""
     m11, m12 = mass_entries(robot)

@@ -1,8 +1,11 @@
-"""Closed-loop rollouts: one `lax.scan` of RK4 steps over plant + controller.
+"""Closed-loop rollouts: RK4 steps over plant + controller, scanned in blocks.
 
 `simulate` records a `Trajectory`; `tracking_cost` accumulates the integrated
-costs in the scan carry and stores nothing per step, so its reverse-mode
-gradient needs memory for one carry per step only (the body is checkpointed).
+costs in the scan carry and stores nothing per step. The steps are scanned in
+blocks of `BLOCK_STEPS`: a block first evaluates the time-only signals of all
+its RK4 nodes at once (`wmrjax.signals`, vectorised, outside the recursion over
+the state), then scans its steps. Blocks are checkpointed: reverse mode keeps
+one carry per block and recomputes one block at a time.
 
 A rollout whose next state is unhealthy (`wmrjax.divergence.health`) is frozen
 at its last healthy state: every later sample repeats it, costs stop growing
@@ -20,13 +23,17 @@ from jax import Array
 
 from wmrjax import feedback_linearization, robust
 from wmrjax.control import AdaptiveGains, ControlOutput
+from wmrjax.devices import over_devices
 from wmrjax.divergence import DivergenceLimits, health
+from wmrjax.fusion import materialize
 from wmrjax.gains import Gains
 from wmrjax.integrators import rk4
-from wmrjax.plant import plant_derivative
-from wmrjax.scenario import Scenario, target_at
+from wmrjax.plant import plant_rates
+from wmrjax.scenario import Scenario
+from wmrjax.signals import Signals, rk4_node_signals, signals_at
 from wmrjax.validation import check_call
 
+BLOCK_STEPS = 100  # steps whose time-only signals are evaluated together (and recomputed together)
 CONTROLLERS = {"robust": robust.control, "fl": feedback_linearization.control}
 
 
@@ -99,27 +106,28 @@ def _where(cond, a, b):
 
 
 def closed_loop(controller, plant):
-    """Plant + controller + cost integrands as one vector field f(t, y, args) -> (ẏ, aux).
+    """Plant + controller + cost integrands as one vector field f(u, y, args) -> (ẏ, aux).
 
-    controller: a `wmrjax.control` function; plant: like `plant_derivative`;
-    y: `LoopState`; args: (gains, scenario, cost); aux: the `ControlOutput` at (t, y).
+    controller: a `wmrjax.control` function; plant: like `wmrjax.plant.plant_rates`;
+    u: the `Signals` at the evaluation time; y: `LoopState`;
+    args: (gains, scenario, cost); aux: the `ControlOutput` at (u, y).
     """
 
-    def vector_field(t, y: LoopState, args) -> tuple[LoopState, ControlOutput]:
+    def vector_field(u: Signals, y: LoopState, args) -> tuple[LoopState, ControlOutput]:
         gains, scenario, cost = args
-        out = controller(t, y.pose, y.wheel_speed, y.adaptive, gains, scenario)
-        pose_dot, accel = plant(t, y.pose, y.wheel_speed, out.torque, scenario)
-        error_rate = jnp.where(t >= cost.error_start, jnp.sum(out.error**2), 0.0)
+        out = controller(u.target, y.pose, y.wheel_speed, y.adaptive, gains, scenario.estimate)
+        pose_dot, accel = plant(u, y.pose, y.wheel_speed, out.torque, scenario.robot)
+        error_rate = jnp.where(u.t >= cost.error_start, jnp.sum(out.error**2), 0.0)
         rates = LoopState(pose_dot, accel, out.adaptive_rate, error_rate, jnp.sum(out.torque**2))
-        return rates, out
+        return materialize((rates, out), u.t)
 
     return vector_field
 
 
-def _sample(t, y: LoopState, out: ControlOutput, scenario: Scenario) -> _Sample:
+def _sample(u: Signals, y: LoopState, out: ControlOutput) -> _Sample:
     return _Sample(
         pose=y.pose,
-        target=target_at(scenario.target, t)[0],
+        target=u.target.pos,
         error=out.error,
         s=out.s,
         wheel_speed=y.wheel_speed,
@@ -137,28 +145,39 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
     zero = jnp.zeros((), dtype)
     y0 = LoopState(scenario.pose0, jnp.zeros(2, dtype), AdaptiveGains.zeros(dtype), zero, zero)
 
-    def check(t, y):
-        return health(t, y.pose, y.wheel_speed, y.adaptive, scenario, limits)
+    def check(u, y):
+        return health(u, y.pose, y.wheel_speed, y.adaptive, scenario.estimate, limits)
 
-    def sample_at(t, y):
-        return _sample(t, y, vector_field(t, y, args)[1], scenario)
+    def sample_at(u, y):
+        return _sample(u, y, vector_field(u, y, args)[1])
 
-    def body(carry: _Carry, k):
-        t = k.astype(dtype) * dt
-        alive = carry.status == 0
+    block = min(BLOCK_STEPS, n_steps)
+    n_blocks = -(-n_steps // block)  # the last block may run past n_steps: those steps are no-ops
+
+    def step_body(carry: _Carry, xs):
+        k, nodes = xs
+        alive = (carry.status == 0) & (k < n_steps)
         y_in = _where(alive, carry.y, y0)  # frozen rollouts step a harmless dummy
-        y_next, out = step(t, y_in, args)
-        reason = check(t + dt, y_next)
+        y_next, out = step(nodes[0].t, y_in, args, nodes)
+        reason = check(nodes[2], y_next)
         status = jnp.where(alive, reason, carry.status)
         y = _where(alive & (reason == 0), y_next, carry.y)
         k_diverged = jnp.where(alive & (reason != 0), k + 1, carry.k_diverged)
-        last = _where(alive, _sample(t, y_in, out, scenario), carry.last) if record else None
+        last = _where(alive, _sample(nodes[0], y_in, out), carry.last) if record else None
         return _Carry(y, status, k_diverged, last), last
 
-    status0 = check(zero, y0)
-    carry0 = _Carry(y0, status0, jnp.zeros((), jnp.int32), sample_at(zero, y0) if record else None)
-    body = jax.checkpoint(body, prevent_cse=False)
-    final, samples = jax.lax.scan(body, carry0, jnp.arange(n_steps, dtype=jnp.int32))
+    # the backward pass recomputes one block at a time: memory for one carry per block
+    @functools.partial(jax.checkpoint, prevent_cse=False)
+    def block_body(carry, first):
+        steps = first + jnp.arange(block, dtype=jnp.int32)
+        nodes = rk4_node_signals(scenario, first, dt, block, dtype)
+        return jax.lax.scan(step_body, carry, (steps, nodes))
+
+    u0 = signals_at(scenario, zero)
+    status0 = check(u0, y0)
+    carry0 = _Carry(y0, status0, jnp.zeros((), jnp.int32), sample_at(u0, y0) if record else None)
+    starts = block * jnp.arange(n_blocks, dtype=jnp.int32)
+    final, samples = jax.lax.scan(block_body, carry0, starts)
 
     diverged = final.status != 0
     t_end = n_steps * dt
@@ -173,9 +192,13 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
         return Costs(
             final.y.cost_error, final.y.cost_torque, loss, diverged, t_diverged, final.status
         )
-    t_last = jnp.asarray(t_end, dtype)
-    last = _where(diverged, final.last, sample_at(t_last, _where(diverged, y0, final.y)))
-    samples = jax.tree.map(lambda seq, x: jnp.concatenate([seq, x[None]]), samples, last)
+    u_last = signals_at(scenario, jnp.asarray(t_end, dtype))
+    last = _where(diverged, final.last, sample_at(u_last, _where(diverged, y0, final.y)))
+    samples = jax.tree.map(
+        lambda seq, x: jnp.concatenate([seq.reshape(-1, *x.shape)[:n_steps], x[None]]),
+        samples,
+        last,
+    )
     return Trajectory(
         t=jnp.arange(n_steps + 1, dtype=dtype) * dt,
         **samples._asdict(),
@@ -197,7 +220,7 @@ def simulate(
     dt: float = 1e-3,
     t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
-    plant=plant_derivative,
+    plant=plant_rates,
 ) -> Trajectory:
     """Roll out one scenario with fixed-step RK4 and record every step.
 
@@ -205,7 +228,7 @@ def simulate(
     `simulate_batch`); controller: "robust" (the paper's) or "fl" (baseline);
     dt, t_final: step and horizon in s (the horizon is rounded to whole steps);
     limits: what counts as divergence; plant: the vector field, with the
-    signature of `wmrjax.plant.plant_derivative`.
+    signature of `wmrjax.plant.plant_rates`.
     Works under jit (dt, t_final, controller, plant static), vmap and grad.
     Concrete bad inputs raise ValueError naming the field.
     """
@@ -232,7 +255,7 @@ def tracking_cost(
     dt: float = 1e-3,
     t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
-    plant=plant_derivative,
+    plant=plant_rates,
 ) -> Costs:
     """Integrated `Costs` of one rollout, without storing the trajectory.
 
@@ -262,14 +285,17 @@ def simulate_batch(
     dt: float = 1e-3,
     t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
-    plant=plant_derivative,
+    plant=plant_rates,
 ) -> Trajectory:
-    """`simulate` vmapped over a batch of scenarios (a leading axis on every leaf)."""
+    """`simulate` vmapped over a batch of scenarios (a leading axis on every leaf).
+
+    The batch is split over all devices (`wmrjax.devices.over_devices`).
+    """
     check_call(gains, scenarios, controller, dt, t_final, CONTROLLERS, batch_ndim=1)
     fn = functools.partial(
         simulate, controller=controller, dt=dt, t_final=t_final, limits=limits, plant=plant
     )
-    return jax.vmap(fn, in_axes=(None, 0))(gains, scenarios)
+    return over_devices(lambda batch: jax.vmap(fn, in_axes=(None, 0))(gains, batch), scenarios)
 
 
 def tracking_cost_batch(
@@ -281,11 +307,17 @@ def tracking_cost_batch(
     dt: float = 1e-3,
     t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
-    plant=plant_derivative,
+    plant=plant_rates,
 ) -> Costs:
-    """`tracking_cost` vmapped over a batch of scenarios; a diverged one is only a flag."""
+    """`tracking_cost` vmapped over a batch of scenarios; a diverged one is only a flag.
+
+    The batch is split over all devices (`wmrjax.devices.over_devices`); this is
+    the entry point the tuner uses too.
+    """
     check_call(gains, scenarios, controller, dt, t_final, CONTROLLERS, cost=cost, batch_ndim=1)
     fn = functools.partial(
         tracking_cost, controller=controller, dt=dt, t_final=t_final, limits=limits, plant=plant
     )
-    return jax.vmap(fn, in_axes=(None, 0, None))(gains, scenarios, cost)
+    return over_devices(
+        lambda batch: jax.vmap(fn, in_axes=(None, 0, None))(gains, batch, cost), scenarios
+    )

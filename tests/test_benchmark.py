@@ -1,0 +1,69 @@
+"""`python -m experiments.benchmark --quick` runs, writes every field, and its baselines agree."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+FIELDS = {
+    "forward": ["dtype", "batch", "seconds", "compile_s", "steps_per_s", "diverged"],
+    "gradient": ["batch", "forward_s", "forward_mode_s", "forward_mode_ratio"],
+    "gradient_part_loops": [
+        "batch",
+        "forward_s",
+        "reverse_s",
+        "reverse_ratio",
+        "reverse_compile_s",
+        "reverse_peak_bytes_xla",
+        "reverse_vs_forward_mode_max_rel",
+        "forward_mode_s",
+        "forward_mode_ratio",
+        "forward_mode_compile_s",
+        "float32_loss_rel_diff",
+        "float32_grad_rel_diff",
+    ],
+    "numpy": ["batch", "steps_per_s", "jax_over_numpy", "max_rel_diff_vs_jax", "agrees"],
+    "solve_ivp": [
+        "rtol",
+        "paper_error_rel_to_fine",
+        "simulated_s_per_wall_s",
+        "jax_batch1_simulated_s_per_wall_s",
+        "jax_over_solve_ivp",
+        "max_rel_diff_vs_fine_jax",
+    ],
+    "flops": ["per_step_per_scenario", "float64_flop_per_s", "derivation", "fraction_of_peak"],
+    "devices": ["one_device_steps_per_s", "all_devices_steps_per_s", "speedup"],
+}
+
+
+@pytest.mark.slow
+def test_quick_benchmark_fields_and_agreement(tmp_path):
+    out = tmp_path / "bench.json"
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "experiments.benchmark", "--quick", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "JAX / NumPy" in proc.stdout
+    result = json.loads(out.read_text())
+    for section, fields in FIELDS.items():
+        rows = result[section] if isinstance(result[section], list) else [result[section]]
+        for row in rows:
+            assert set(fields) <= set(row), (section, set(fields) - set(row))
+    assert {r["dtype"] for r in result["forward"]} == {"float64", "float32"}
+    assert all(r["diverged"] == 0 for r in result["forward"])
+    # baselines do equal work: same numbers as the JAX rollout
+    assert all(r["agrees"] for r in result["numpy"]), result["numpy"]
+    ivp = result["solve_ivp"]
+    assert ivp["rtol"] is not None and ivp["paper_error_rel_to_fine"] < 1e-4
+    assert ivp["jax_paper_error_rel_to_fine_at_dt"] < 1e-4
+    assert ivp["max_rel_diff_vs_fine_jax"] < 1e-3
+    grads = result["gradient_part_loops"]
+    assert grads["reverse_vs_forward_mode_max_rel"] < 1e-8
+    assert grads["float32_loss_rel_diff"] < 1e-3
+    assert result["flops"]["per_step_per_scenario"] > 100

@@ -1,0 +1,62 @@
+"""Time-only signals on the RK4 grid, and `materialize` as an exact identity."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import wmrjax as w
+from wmrjax.fusion import materialize
+from wmrjax.integrators import rk4
+from wmrjax.scenario import sinusoid_at, slip_at, target_at
+from wmrjax.signals import rk4_node_signals
+
+
+def test_signals_at_matches_the_scenario_functions():
+    sc, t = w.paper_scenario(), jnp.asarray(3.7)
+    u = w.signals_at(sc, t)
+    np.testing.assert_array_equal(u.slip_vel, slip_at(sc.slip, t)[0])
+    np.testing.assert_array_equal(u.slip_acc, slip_at(sc.slip, t)[1])
+    np.testing.assert_array_equal(u.disturbance, sinusoid_at(sc.disturbance, t))
+    for got, want in zip(u.target, target_at(sc.target, t), strict=True):
+        np.testing.assert_array_equal(got, want)
+
+
+def test_rk4_node_signals_are_the_signals_at_the_nodes():
+    sc, dt = w.sample_scenarios(jax.random.PRNGKey(1), 1), 1e-3
+    sc = w.scenario_at(sc, 0)
+    start, middle, end = rk4_node_signals(sc, jnp.asarray(2500), dt, 7, jnp.float64)
+    for i, k in enumerate(range(2500, 2507)):
+        for nodes, t in ((start, k * dt), (middle, (k + 0.5) * dt), (end, (k + 1) * dt)):
+            want = w.signals_at(sc, jnp.asarray(t))
+            for a, b in zip(jax.tree.leaves(nodes), jax.tree.leaves(want), strict=True):
+                np.testing.assert_allclose(a[i], b, rtol=1e-14, atol=1e-14)
+
+
+def test_rk4_with_given_nodes_equals_rk4_with_times():
+    def f(t, y, args):
+        return -args * y + jnp.sin(t), None
+
+    step = rk4(f, 0.1)
+    t = jnp.asarray(0.3)
+    plain, _ = step(t, jnp.ones(2), 2.0)
+    given, _ = step(t, jnp.ones(2), 2.0, (t, t + 0.05, t + 0.1))
+    np.testing.assert_array_equal(plain, given)
+
+
+def test_materialize_is_an_exact_identity_under_transformations():
+    def f(x, anchor):
+        a, b = materialize((jnp.sin(x), x**2), anchor)
+        return jnp.sum(a * b)
+
+    x = jnp.linspace(-1.0, 2.0, 5)
+    plain = jnp.sum(jnp.sin(x) * x**2)
+    np.testing.assert_array_equal(f(x, 1.0), plain)
+    np.testing.assert_array_equal(jax.jit(f)(x, 1.0), plain)
+    np.testing.assert_allclose(jax.grad(f)(x, 1.0), jax.grad(lambda x: f(x, 1.0))(x))
+    np.testing.assert_allclose(
+        jax.grad(f)(x, 1.0), jnp.cos(x) * x**2 + 2 * x * jnp.sin(x), rtol=1e-14
+    )
+    np.testing.assert_allclose(jax.jacfwd(f)(x, 1.0), jax.grad(f)(x, 1.0), rtol=1e-14)
+    batched = jax.vmap(f, in_axes=(0, None))(jnp.stack([x, 2 * x]), 1.0)
+    np.testing.assert_allclose(batched[1], jnp.sum(jnp.sin(2 * x) * 4 * x**2), rtol=1e-14)
+    assert np.isnan(f(x, jnp.nan))  # the only case where the other branch runs
