@@ -1,6 +1,6 @@
 """Speed of the simulator and its gradients, side by side with NumPy and solve_ivp.
 
-    python -m experiments.benchmark            # the full run (the paper's 20 s), a few minutes
+    python -m experiments.benchmark            # the full run (the paper's 20 s), ~20 min on 2 cores
     python -m experiments.benchmark --quick    # 1 s horizons, small batches: mostly compilation
     python -m experiments.benchmark --out bench.json
 
@@ -410,7 +410,11 @@ def main(argv=None) -> dict:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--quick", action="store_true", help="1 s horizons, batches 1 and 1024: a smoke run, mostly compilation")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="1 s horizons, batches 1 and 1024: a smoke run, mostly compilation",
+    )
     parser.add_argument("--out", default=None, help="write the results as JSON to this file")
     parser.add_argument("--section", choices=sorted(SECTIONS), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)

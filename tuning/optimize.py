@@ -37,8 +37,9 @@ DEFAULTS = dict(
     t_final=8.0,  # s: horizon of training and held-out rollouts
     dt=1e-3,  # s: RK4 step
     fixed_batch=False,  # True: the same training batch every step
-    grad_mode="fwd",  # forward mode, 8 tangents: no memory for the horizon, and on CPU with
-    # whole loops compiled as one kernel (wmrjax.devices.configure_cpu) about 10× faster than "rev"
+    grad_mode="fwd",  # forward mode, 8 tangents: no memory for the horizon; at this batch, with
+    # whole loops as one kernel (wmrjax.devices.configure_cpu), 0.21 s a step against 2.6-19.6 s
+    # for "rev" (README, Performance)
     init_gains=None,  # JSON path; None: Gains.paper()
     bounds=True,  # clip log-gains into tuning.params.Bounds()
     eval_every=5,  # held-out evaluation every k iterations
