@@ -3,6 +3,7 @@
     python -m experiments.benchmark            # the full run (the paper's 20 s), ~20 min on 2 cores
     python -m experiments.benchmark --quick    # 1 s horizons, small batches: mostly compilation
     python -m experiments.benchmark --out bench.json
+    (scipy comes with the test extras: pip install -e ".[test]")
 
 One command measures, on this machine, with `wmrjax.devices.configure_cpu()`
 applied (every core a device, whole rollout loops compiled as one kernel):
