@@ -2,9 +2,13 @@
 
     python -m experiments.paper_scenario [--dt 1e-3] [--t-final 20]
 
-Prints, for the robust controller and the FL baseline: divergence (time, reason),
-max ‖e‖ after 10 s, ∫‖e‖²dt, RMS torque, and the wall time of one rollout after
-compilation (median of 5, this machine).
+Prints, for the robust controller and the FL baseline: divergence (time,
+reason), and over the healthy window [0, t_end] (t_end = t_diverged for a
+rollout that diverged, else t_final): RMS ‖e‖, max ‖e‖ after --settle,
+∫‖e‖²dt, RMS and peak torque; then the loss over the whole horizon (which
+charges the horizon lost to divergence) and the wall time of one rollout after
+compilation (median of --repeats, this machine). Compiled code is cached on
+disk (see `wmrjax.compile_cache`) unless --no-compile-cache.
 """
 
 import argparse
@@ -13,6 +17,7 @@ import time
 import jax
 import numpy as np
 
+from wmrjax.compile_cache import add_compile_cache_flag, enable_compile_cache
 from wmrjax.devices import configure_cpu
 
 
@@ -24,10 +29,18 @@ def main(argv=None) -> dict:
     )
     parser.add_argument("--dt", type=float, default=1e-3, help="s (default: %(default)s)")
     parser.add_argument("--t-final", type=float, default=20.0, help="s (default: %(default)s)")
+    parser.add_argument(
+        "--settle", type=float, default=10.0, help="s; max ‖e‖ from here (default: %(default)s)"
+    )
     parser.add_argument("--repeats", type=int, default=5, help="timed runs (default: %(default)s)")
+    add_compile_cache_flag(parser)
     args = parser.parse_args(argv)
+    if not 0 <= args.settle < args.t_final:
+        parser.error(f"--settle must be in [0, --t-final) = [0, {args.t_final:g}) s")
     configure_cpu(strict=False)
     jax.config.update("jax_enable_x64", True)
+    if args.compile_cache:
+        enable_compile_cache()
     import wmrjax as w
 
     gains, scenario = w.Gains.paper(), w.paper_scenario()
@@ -46,17 +59,18 @@ def main(argv=None) -> dict:
         costs = w.tracking_cost(
             gains, scenario, controller=controller, dt=args.dt, t_final=args.t_final
         )
-        t = np.asarray(traj.t)
-        norm_e = np.linalg.norm(np.asarray(traj.error), axis=1)
-        healthy = t < float(traj.t_diverged)
-        late = norm_e[(t > 10.0) & healthy]
+        metrics = w.trajectory_metrics(traj, settle=args.settle)
         row = {
             "diverged": bool(traj.diverged),
             "t_diverged_s": float(traj.t_diverged),
             "reason": w.Reason(int(traj.reason)).name,
-            "max_error_after_10s_m": float(late.max()) if late.size else float("nan"),
+            "t_end_s": float(metrics.t_end),
+            "rms_error_m": float(metrics.rms_error),
+            f"max_error_after_{args.settle:g}s_m": float(metrics.max_error_settled),
             "integral_error_sq_m2s": float(costs.error),
-            "rms_torque_Nm": float(np.sqrt(costs.torque / args.t_final)),
+            "rms_torque_Nm": float(metrics.rms_torque),
+            "peak_torque_Nm": float(metrics.peak_torque),
+            "loss_whole_horizon": float(costs.loss),
             "rollout_wall_time_s": float(np.median(times)),
         }
         report[controller] = row

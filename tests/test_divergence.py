@@ -1,6 +1,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import wmrjax as w
 
@@ -19,12 +20,55 @@ def test_target_behind_the_robot_is_flagged_and_finite():
         assert np.all(np.isfinite(leaf)), name
 
 
-def test_penalty_counts_the_lost_horizon():
+def test_penalty_counts_the_lost_horizon_and_the_barrier():
     cost = w.CostConfig(divergence_penalty=10.0)
     c = w.tracking_cost(w.Gains.paper(), w.paper_scenario(), cost, controller="fl", t_final=8.0)
-    assert c.diverged
-    expected = c.error + cost.effort_weight * c.torque + 10.0 * (8.0 - c.t_diverged)
+    assert c.diverged and c.barrier > 0
+    expected = c.error + cost.effort_weight * c.torque + 10.0 * (c.barrier + 8.0 - c.t_diverged)
     np.testing.assert_allclose(c.loss, expected, rtol=1e-12)
+
+
+def _fl_with_lam1(lam1, cost=w.CostConfig()):
+    g = w.Gains.paper()
+    gains = g._replace(lam=jnp.stack([jnp.asarray(lam1), g.lam[1]]))
+    return w.tracking_cost(gains, w.paper_scenario(), cost, controller="fl", t_final=4.0)
+
+
+def test_divergence_time_is_placed_between_steps_and_differentiable():
+    c = _fl_with_lam1(2.0)
+    assert int(c.reason) == w.Reason.SINGULAR
+    assert 2.576 < float(c.t_diverged) < 2.577  # not on the 1 ms grid
+    grad = jax.grad(lambda lam1: _fl_with_lam1(lam1).t_diverged)(2.0)
+    h = 1e-3
+    central = (_fl_with_lam1(2.0 + h).t_diverged - _fl_with_lam1(2.0 - h).t_diverged) / (2 * h)
+    np.testing.assert_allclose(grad, central, rtol=1e-3)
+    assert grad < 0  # a larger Λ1 diverges earlier
+
+
+@pytest.mark.parametrize("barrier_width", [0.0, 0.1])
+def test_loss_gradient_points_away_from_the_cliff(barrier_width):
+    # Λ1 2 -> 3 makes FL diverge earlier: the loss must rise, and its gradient say so
+    cost = w.CostConfig(barrier_width=barrier_width)
+    before, after = _fl_with_lam1(2.0, cost), _fl_with_lam1(3.0, cost)
+    assert after.t_diverged < before.t_diverged and after.loss > before.loss
+    assert after.error < before.error  # what hid the cliff from the old loss
+    grad = jax.grad(lambda lam1: _fl_with_lam1(lam1, cost).loss)(2.0)
+    assert grad > 0
+
+
+def test_barrier_is_zero_far_from_the_limit():
+    healthy = w.tracking_cost(w.Gains.paper(), w.paper_scenario(), t_final=20.0)
+    assert not healthy.diverged and float(healthy.barrier) == 0.0
+    off = _fl_with_lam1(2.0, w.CostConfig(barrier_width=0.0))
+    assert float(off.barrier) == 0.0 and float(_fl_with_lam1(2.0).barrier) > 0
+
+
+def test_target_at_the_robot_is_singular_at_t0():
+    sc = w.paper_scenario()
+    sc = sc._replace(target=sc.target._replace(p0=jnp.zeros(2)))
+    c = w.tracking_cost(w.Gains.paper(), sc, t_final=1.0)
+    assert int(c.reason) == w.Reason.SINGULAR and float(c.t_diverged) == 0.0
+    np.testing.assert_allclose(c.loss, w.CostConfig().divergence_penalty * 1.0)
 
 
 def _mixed_batch():

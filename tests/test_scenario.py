@@ -64,3 +64,61 @@ def test_stack_and_index_roundtrip():
     back = scenario_at(batch, 1)
     for a, b in zip(jax.tree.leaves(back), jax.tree.leaves(sc), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def _windowed(ramp):
+    slip = paper_scenario().slip
+    return slip._replace(t_off=jnp.asarray(9.0), ramp=jnp.asarray(ramp))
+
+
+def test_ramp_zero_is_the_hard_step():
+    slip = _windowed(0.0)
+    for t in (1.999, 2.001, 5.0, 8.999, 9.001):
+        vel, acc = slip_at(slip, jnp.asarray(t))
+        base = slip.bias + slip.amp * jnp.sin(slip.freq * t + slip.phase)
+        rate = slip.amp * slip.freq * jnp.cos(slip.freq * t + slip.phase)
+        on = 2.0 < t < 9.0
+        np.testing.assert_allclose(vel, base if on else 0.0, rtol=1e-14)
+        np.testing.assert_allclose(acc, rate if on else 0.0, rtol=1e-14)
+
+
+def test_ramped_window_is_smooth_with_exact_acceleration():
+    slip = _windowed(0.5)
+    for t in (1.9, 2.1, 2.4, 3.0, 8.7):
+        _, acc = slip_at(slip, jnp.asarray(t))
+        exact = jax.jacfwd(lambda s: slip_at(slip, s)[0])(jnp.asarray(t))
+        np.testing.assert_allclose(acc, exact, rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(slip_at(slip, jnp.asarray(2.0))[0], 0.0)
+    full = slip.bias + slip.amp * jnp.sin(slip.freq * 2.5 + slip.phase)
+    np.testing.assert_allclose(slip_at(slip, jnp.asarray(2.5))[0], full, rtol=1e-14)
+    vel_inf = jax.grad(lambda r: jnp.sum(slip_at(slip._replace(ramp=r), 3.0)[0]))(0.5)
+    assert np.isfinite(vel_inf)
+
+
+def test_ramp_makes_the_loss_differentiable_in_the_slip_times():
+    import wmrjax as w
+
+    base = w.slip_window(t_on=1.0, t_off=2.0, ramp=0.3)
+
+    def error(t_on, t_off):
+        slip = base.slip._replace(t_on=t_on, t_off=t_off)
+        return w.tracking_cost(w.Gains.paper(), base._replace(slip=slip), t_final=2.5).error
+
+    grad = jax.grad(error, argnums=(0, 1))(1.0, 2.0)
+    h = 1e-3
+    central = (
+        (error(1.0 + h, 2.0) - error(1.0 - h, 2.0)) / (2 * h),
+        (error(1.0, 2.0 + h) - error(1.0, 2.0 - h)) / (2 * h),
+    )
+    np.testing.assert_allclose(grad, central, rtol=1e-3)
+    assert min(abs(g) for g in grad) > 0
+
+
+def test_sample_scenarios_keeps_its_draws_and_samples_the_ramp():
+    key = jax.random.PRNGKey(3)
+    plain = sample_scenarios(key, 4)
+    ramped = sample_scenarios(key, 4, SampleRanges(slip_ramp=(0.2, 0.4)))
+    np.testing.assert_array_equal(plain.slip.ramp, 0.0)
+    assert np.all((ramped.slip.ramp >= 0.2) & (ramped.slip.ramp <= 0.4))
+    np.testing.assert_array_equal(plain.slip.amp, ramped.slip.amp)
+    np.testing.assert_array_equal(plain.estimate.m_g, ramped.estimate.m_g)

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import subprocess
 import sys
 
@@ -27,6 +28,7 @@ TINY = [
     "--eval-every",
     "2",
     "--no-plots",
+    "--no-compile-cache",
 ]
 
 
@@ -43,13 +45,16 @@ def test_help_exits_zero():
         timeout=120,
     )
     assert proc.returncode == 0
-    for option in ("--method", "--effort-weight", "--grad-mode", "--resume", "--out"):
+    for option in ("--method", "--effort-weight", "--grad-mode", "--resume", "--out", "--config"):
         assert option in proc.stdout
+    for output in ("config.json", "result.json", "history.csv", "gains.json", "loss_curves.png"):
+        assert output in proc.stdout  # the files a run writes are listed
 
 
 def test_tiny_gradient_run_lowers_loss_and_writes_everything(tmp_path):
     out = tmp_path / "run"
-    result = optimize.main([*TINY[:-1], "--iterations", "4", "--fixed-batch", "--out", str(out)])
+    with_plots = [arg for arg in TINY if arg != "--no-plots"]
+    result = optimize.main([*with_plots, "--iterations", "4", "--fixed-batch", "--out", str(out)])
     for name in (
         "config.json",
         "history.csv",
@@ -84,9 +89,13 @@ def test_resume_ends_with_the_same_gains(tmp_path):
     assert final != resumed["initial_gains"]  # the resumed half did move the gains
 
 
-def test_cmaes_smoke(tmp_path):
+def test_cmaes_smoke_with_a_config_file(tmp_path):
+    config = tmp_path / "run.json"
+    config.write_text(json.dumps({"t_final": 1.5, "ranges": {"long_amp": [0.1, 0.2]}}))
     result = optimize.main(
         [
+            "--config",
+            str(config),
             *TINY,
             "--method",
             "cmaes",
@@ -101,6 +110,9 @@ def test_cmaes_smoke(tmp_path):
     run = result["methods"]["cmaes"]
     assert run["rollouts"] == 2 * 4 * 2
     assert np.isfinite(run["heldout_after"]["heldout_loss"])
+    saved = json.loads((tmp_path / "cma" / "config.json").read_text())
+    assert saved["t_final"] == 2.5  # the command line overrides the file
+    assert saved["ranges"]["long_amp"] == [0.1, 0.2] and saved["ranges"]["t_on"] == [1.0, 4.0]
 
 
 def test_forward_and_reverse_gradients_agree():
@@ -114,8 +126,47 @@ def test_forward_and_reverse_gradients_agree():
     assert np.all(np.isfinite(g_rev)) and np.abs(g_rev).max() > 0
 
 
-def test_bad_arguments_are_refused():
-    with pytest.raises(SystemExit):
-        optimize.main(["--iterations", "0"])
-    with pytest.raises(SystemExit):
-        optimize.main(["--resume"])
+def test_config_file_sets_defaults_that_flags_override(tmp_path):
+    config = tmp_path / "run.json"
+    config.write_text(json.dumps({"t_final": 20.0, "batch_size": 16, "ranges": {"t_on": [1, 8]}}))
+    args = optimize.parse_args(["--config", str(config), "--batch-size", "4"])
+    assert args.t_final == 20.0 and args.batch_size == 4 and args.iterations == 40
+    assert args.ranges["t_on"] == [1.0, 8.0] and args.ranges["long_amp"] == [0.5, 2.0]
+
+
+def _write(path, text):
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    ("make_args", "message"),
+    [
+        (lambda d: ["--init-gains", str(d / "missing.json")], "--init-gains .*missing.json"),
+        (lambda d: ["--init-gains", _write(d / "g.json", '{"lam": [2')], "not valid JSON"),
+        (lambda d: ["--resume", "--out", str(d)], "holds no run"),
+        (lambda d: ["--out", _write(d / "file", "") + "/sub"], "cannot create"),
+        (lambda d: ["--effort-weight", "nan"], "--effort-weight must be finite"),
+        (lambda d: ["--lr", "inf"], "--lr must be finite"),
+        (lambda d: ["--iterations", "0"], "--iterations must be"),
+        (lambda d: ["--resume"], "--resume needs --out"),
+        (lambda d: ["--config", _write(d / "c.json", '{"t_finl": 2}')], "unknown keys"),
+        (
+            lambda d: ["--config", _write(d / "c.json", '{"batch_size": "8"}')],
+            "must be of type int",
+        ),
+        (
+            lambda d: ["--config", _write(d / "c.json", '{"ranges": {"t_on": [4, 1]}}')],
+            "low <= high",
+        ),
+    ],
+)
+def test_bad_arguments_are_one_error_line_and_status_2(tmp_path, capsys, make_args, message):
+    with pytest.raises(SystemExit) as exit_info:
+        optimize.main([*make_args(tmp_path), "--no-compile-cache"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("python -m tuning.optimize: error:")
+    assert re.search(message, last), last

@@ -1,5 +1,7 @@
+import json
 import math
 
+import jax
 import jax.numpy as jnp
 import pytest
 
@@ -70,3 +72,54 @@ def test_gains_json_roundtrip(tmp_path):
     path.write_text('{"lam": [1, 1]}')
     with pytest.raises(ValueError, match="missing"):
         w.Gains.load(path)
+
+
+def test_a_list_in_a_scenario_names_the_field_and_the_fix():
+    sc = w.paper_scenario()
+    bad = sc._replace(target=sc.target._replace(p0=[4.0, -0.5]))
+    with pytest.raises(
+        ValueError, match=r"scenario.target.p0 is a list.*jnp.asarray\(\[4.0, -0.5\]\)"
+    ):
+        w.simulate(w.Gains.paper(), bad, t_final=0.01)
+
+
+def test_list_gains_point_to_gains_create():
+    gains = w.Gains([2.0, 2.0], [2.0, 2.0], 5.0, 5.0, 0.05, 2.0)
+    with pytest.raises(ValueError, match=r"gains.lam is a list.*Gains.create"):
+        w.simulate(gains, w.paper_scenario(), t_final=0.01)
+    made = w.Gains.create(lam=[2.0, 2.0], k=[2.0, 2.0], h=5.0, psi=5.0, varsigma=0.05, kappa=2.0)
+    assert made.to_dict() == w.Gains.paper().to_dict()
+
+
+def test_a_number_in_place_of_the_cost_explains_the_keywords():
+    with pytest.raises(ValueError, match=r"cost must be a wmrjax.CostConfig.*dt=1e-3"):
+        w.tracking_cost(w.Gains.paper(), w.paper_scenario(), 1e-3)
+    with pytest.raises(ValueError, match="limits must be a wmrjax.DivergenceLimits"):
+        w.simulate(w.Gains.paper(), w.paper_scenario(), t_final=0.01, limits=(20.0, 0.05))
+
+
+def test_gains_load_checks_shapes_and_json(tmp_path):
+    data = w.Gains.paper().to_dict()
+    data["lam"] = 2.0
+    path = tmp_path / "scalar.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match=r"scalar.json: gains.lam must have shape \(2,\)"):
+        w.Gains.load(path)
+    path.write_text('{"lam": [2, 2], "k": ')
+    with pytest.raises(ValueError, match="not valid JSON"):
+        w.Gains.load(path)
+
+
+def test_batch_and_single_scenarios_point_to_the_right_function():
+    batch = w.sample_scenarios(jax.random.PRNGKey(0), 4)
+    with pytest.raises(ValueError, match="batch of 4 scenarios; use simulate_batch"):
+        w.simulate(w.Gains.paper(), batch, t_final=0.01)
+    with pytest.raises(ValueError, match="single scenario; use simulate"):
+        w.tracking_cost_batch(w.Gains.paper(), w.paper_scenario(), t_final=0.01)
+
+
+def test_negative_ramp_is_refused():
+    sc = w.paper_scenario()
+    bad = sc._replace(slip=sc.slip._replace(ramp=jnp.asarray(-0.1)))
+    with pytest.raises(ValueError, match="slip.ramp"):
+        w.tracking_cost(w.Gains.paper(), bad, t_final=0.01)

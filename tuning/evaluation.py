@@ -6,21 +6,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tuning.objective import Horizon, batch_costs, rms_torque
+from tuning.objective import Horizon, batch_costs
 from tuning.params import to_gains
 from wmrjax import (
     CostConfig,
     Gains,
+    SampleRanges,
     Scenario,
     paper_scenario,
     sample_scenarios,
     simulate,
+    trajectory_metrics,
 )
 
 
-def heldout_batch(seed: int, n: int) -> Scenario:
-    """n sampled scenarios (seed) with `paper_scenario()` appended as the last entry."""
-    sampled = sample_scenarios(jax.random.PRNGKey(seed), n)
+def heldout_batch(seed: int, n: int, ranges: SampleRanges = SampleRanges()) -> Scenario:
+    """n scenarios drawn from `ranges` (seed) with `paper_scenario()` appended last."""
+    sampled = sample_scenarios(jax.random.PRNGKey(seed), n, ranges)
     return jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), sampled, paper_scenario())
 
 
@@ -32,16 +34,22 @@ def _costs(gains, scenarios, cost, horizon, controller):
 def evaluate(
     gains: Gains, heldout: Scenario, cost: CostConfig, horizon: Horizon, controller: str = "robust"
 ) -> dict:
-    """Losses on the held-out batch (all but the last entry) and the paper scenario (last)."""
+    """Losses on the held-out batch (all but the last entry) and the paper scenario (last).
+
+    Errors and torques are RMS values over each rollout's healthy window (its
+    whole horizon unless it diverged); the loss charges the horizon lost.
+    """
     costs = jax.tree.map(np.asarray, _costs(gains, heldout, cost, horizon, controller))
-    rms = np.asarray(rms_torque(costs, horizon))
+    rms = costs.rms_torque
     return {
         "heldout_loss": float(costs.loss[:-1].mean()),
         "heldout_error": float(costs.error[:-1].mean()),
+        "heldout_rms_error": float(costs.rms_error[:-1].mean()),
         "heldout_rms_torque": float(rms[:-1].mean()),
         "heldout_diverged": int(costs.diverged[:-1].sum()),
         "paper_loss": float(costs.loss[-1]),
         "paper_error": float(costs.error[-1]),
+        "paper_rms_error": float(costs.rms_error[-1]),
         "paper_rms_torque": float(rms[-1]),
         "paper_diverged": bool(costs.diverged[-1]),
         "per_scenario_loss": [float(x) for x in costs.loss[:-1]],
@@ -54,8 +62,10 @@ def evaluate_theta(theta, heldout, cost, horizon) -> dict:
     return evaluate(to_gains(theta), heldout, cost, horizon)
 
 
-def paper_run(gains: Gains, dt: float, t_final: float = 20.0):
-    """The paper scenario over its 20 s with the robust controller, and max ‖e‖ after 10 s."""
+def paper_run(gains: Gains, dt: float, t_final: float = 20.0, settle: float = 10.0):
+    """The paper scenario over its 20 s with the robust controller, and max ‖e‖ after 10 s.
+
+    The maximum is NaN if the rollout diverged before `settle` s.
+    """
     traj = simulate(gains, paper_scenario(), dt=dt, t_final=t_final)
-    late = np.linalg.norm(np.asarray(traj.error)[np.asarray(traj.t) > 10.0], axis=1)
-    return traj, float(late.max()) if late.size else float("nan")
+    return traj, float(trajectory_metrics(traj, settle).max_error_settled)

@@ -33,8 +33,3 @@ def batch_loss(theta: Array, scenarios: Scenario, cost: CostConfig, horizon: Hor
     """(mean loss, per-scenario Costs) for log-parameters theta (8,)."""
     costs = batch_costs(to_gains(theta), scenarios, cost, horizon)
     return jnp.mean(costs.loss), costs
-
-
-def rms_torque(costs: Costs, horizon: Horizon) -> Array:
-    """Per-scenario RMS wheel torque over the horizon, N·m (√(∫‖τ‖²dt / T))."""
-    return jnp.sqrt(costs.torque / horizon.t_final)

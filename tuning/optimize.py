@@ -1,7 +1,9 @@
 """Auto-tune the robust controller's gains over a distribution of slip scenarios.
 
-    python -m tuning.optimize            # the default run (gradient tuner, ~3 min on 2 cores)
-    python -m tuning.optimize --help     # every option and its default
+    python -m tuning.optimize                    # the default run (~1.5 min on 2 cores)
+    python -m tuning.optimize --no-compile-cache # the same, compiling everything afresh
+    python -m tuning.optimize --config run.json  # settings from a file; flags override it
+    python -m tuning.optimize --help             # every option and its default
 
 Tunes Λ, K, H, Ψ, ς, κ (the logs of the eight entries) to minimise the mean of
 `wmrjax.tracking_cost` over batches drawn by `wmrjax.sample_scenarios`, then
@@ -20,7 +22,28 @@ from pathlib import Path
 
 import jax
 
+from wmrjax.compile_cache import add_compile_cache_flag, enable_compile_cache
 from wmrjax.devices import configure_cpu
+from wmrjax.scenario import SampleRanges
+
+EPILOG = """\
+files written to --out:
+  config.json              every setting of the run: a valid --config file, read by --resume
+  result.json              held-out and paper-scenario results before and after, the gains,
+                           the dt/4 check, wall times, versions
+  history.csv              one row per iteration: loss, gradient norm, gains, held-out loss
+  gains.json               the tuned gains (wmrjax.Gains.load reads it);
+                           gains_cmaes.json as well with --method both
+  checkpoint_<method>.pkl  the optimiser state, every --checkpoint-every iterations
+  loss_curves.png, paper_tracking_<method>.png   unless --no-plots
+
+config file (--config FILE): a JSON object with any of the keys of config.json (the
+options' names with "_" for "-", e.g. "t_final", "batch_size", "learning_rate"), plus
+"ranges": the scenario distribution, any fields of wmrjax.SampleRanges as [low, high]
+(the others keep their defaults), e.g.
+  {"t_final": 20.0, "ranges": {"long_amp": [0.5, 2.5], "t_on": [1.0, 8.0]}}
+Options given on the command line override the file.
+"""
 
 DEFAULTS = dict(
     method="gradient",  # the differentiable tuner; "cmaes" or "both" for the baseline
@@ -33,7 +56,9 @@ DEFAULTS = dict(
     clip_norm=1.0,  # global-norm clip of the gradient
     effort_weight=1e-6,  # per (N·m)²: ∫‖τ‖²dt against ∫‖e‖²dt; stops wins by brute torque
     error_start=3.0,  # s: tracking error counts from here (the start transient is skipped)
-    divergence_penalty=25.0,  # m² per second of horizon lost to divergence
+    divergence_penalty=400.0,  # m² per second lost to divergence and per second at the |ζ1| limit
+    barrier_width=0.1,  # m: the loss's barrier on |ζ1| starts this far from the limit
+    ranges=None,  # the scenario distribution, wmrjax.SampleRanges fields (config file only)
     t_final=8.0,  # s: horizon of training and held-out rollouts
     dt=1e-3,  # s: RK4 step
     fixed_batch=False,  # True: the same training batch every step
@@ -49,6 +74,7 @@ DEFAULTS = dict(
     cmaes_popsize=None,  # None: cma's default, 4 + 3 ln 8 = 10
     float32=False,  # default float64: gradients through long horizons need it
     plots=True,
+    compile_cache=True,  # compiled code kept on disk (wmrjax.compile_cache): fast repeated runs
 )
 
 
@@ -57,7 +83,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m tuning.optimize",
         description=__doc__,
+        epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="JSON file of settings (see below); flags given here override it",
     )
     p.add_argument(
         "--method",
@@ -119,7 +152,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--divergence-penalty",
         type=float,
         default=d["divergence_penalty"],
-        help="m²; loss per second of horizon lost to divergence (default: %(default)s)",
+        help="m²; loss per second lost to divergence and per second at the |ζ1| limit "
+        "(default: %(default)s)",
+    )
+    p.add_argument(
+        "--barrier-width",
+        type=float,
+        default=d["barrier_width"],
+        help="m; width of the loss's barrier on |ζ1|, 0 for none (default: %(default)s)",
     )
     p.add_argument(
         "--t-final",
@@ -188,6 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="run in float32 instead of float64",
     )
     p.add_argument("--no-plots", dest="plots", action="store_false", help="skip the PNG plots")
+    add_compile_cache_flag(p)
+    p.set_defaults(ranges=d["ranges"])  # the scenario distribution: from --config only
     p.add_argument(
         "--out", default=None, help="output directory (default: a fresh ./wmrjax-runs/<timestamp>)"
     )
@@ -199,7 +241,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _check_args(args) -> None:
+def _option(parser: argparse.ArgumentParser, dest: str) -> str:
+    """The command-line spelling of a setting, e.g. "--lr" for learning_rate."""
+    for action in parser._actions:
+        if action.dest == dest and action.option_strings:
+            return action.option_strings[0]
+    return dest
+
+
+def _check_args(parser: argparse.ArgumentParser, args) -> None:
     positive = [
         "iterations",
         "batch_size",
@@ -212,13 +262,88 @@ def _check_args(args) -> None:
         "cmaes_generations",
         "cmaes_sigma",
     ]
-    for name in positive:
+    nonnegative = [
+        "effort_weight",
+        "error_start",
+        "divergence_penalty",
+        "barrier_width",
+        "checkpoint_every",
+    ]
+    for name in positive + nonnegative:
         value = getattr(args, name)
-        if not (value > 0 and math.isfinite(value)):
-            raise SystemExit(f"error: --{name.replace('_', '-')} must be > 0, got {value}")
-    for name in ["effort_weight", "error_start", "divergence_penalty", "checkpoint_every"]:
-        if getattr(args, name) < 0:
-            raise SystemExit(f"error: --{name.replace('_', '-')} must be >= 0")
+        low_ok = value > 0 if name in positive else value >= 0
+        if not (math.isfinite(value) and low_ok):
+            bound = "> 0" if name in positive else ">= 0"
+            parser.error(f"{_option(parser, name)} must be finite and {bound}, got {value}")
+
+
+def _ranges(parser: argparse.ArgumentParser, given) -> dict:
+    """The scenario ranges: SampleRanges defaults, updated from the config file's "ranges"."""
+    ranges = {name: list(pair) for name, pair in SampleRanges()._asdict().items()}
+    if given is None:
+        return ranges
+    if not isinstance(given, dict):
+        parser.error(f'config "ranges" must be a JSON object, got {given!r}')
+    unknown = sorted(set(given) - set(ranges))
+    if unknown:
+        parser.error(f'config "ranges": unknown keys {unknown}; valid keys: {list(ranges)}')
+    for name, pair in given.items():
+        ok = isinstance(pair, list | tuple) and len(pair) == 2
+        ok = ok and all(isinstance(x, int | float) and math.isfinite(x) for x in pair)
+        if not (ok and pair[0] <= pair[1]):
+            parser.error(f'config "ranges.{name}" must be [low, high] with low <= high, got {pair}')
+        ranges[name] = [float(x) for x in pair]
+    return ranges
+
+
+def _read_config(parser: argparse.ArgumentParser, path: str) -> dict:
+    """The settings of a config file, checked against DEFAULTS (names and types)."""
+    try:
+        values = json.loads(Path(path).read_text())
+    except OSError as exc:
+        parser.error(f"--config {path}: {exc.strerror}")
+    except json.JSONDecodeError as exc:
+        parser.error(f"--config {path} is not valid JSON: {exc}")
+    if not isinstance(values, dict):
+        parser.error(f"--config {path} must hold a JSON object, got {type(values).__name__}")
+    allowed = set(DEFAULTS) | {"out"}
+    unknown = sorted(set(values) - allowed)
+    if unknown:
+        parser.error(f"--config {path}: unknown keys {unknown}; valid keys: {sorted(allowed)}")
+    for name, value in values.items():
+        default = DEFAULTS.get(name)
+        if default is None or value is None:
+            continue
+        kind = (int, float) if isinstance(default, float) else type(default)
+        if not isinstance(value, kind) or isinstance(value, bool) is not isinstance(default, bool):
+            parser.error(
+                f"--config {path}: {name} must be of type {type(default).__name__}, got {value!r}"
+            )
+    return values
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """Defaults < --config file < command line; or, with --resume, the run's config.json.
+
+    Every problem ends in `parser.error`: one "error:" line and exit status 2.
+    """
+    parser = build_parser()
+    first, _ = parser.parse_known_args(argv)
+    if first.config:
+        parser.set_defaults(**_read_config(parser, first.config))
+    args = parser.parse_args(argv)
+    if args.resume:
+        if not args.out:
+            parser.error("--resume needs --out DIR of the run to continue")
+        saved = Path(args.out) / "config.json"
+        if not saved.is_file():
+            parser.error(f"--resume: {args.out} holds no run to continue (no config.json)")
+        values = _read_config(parser, str(saved))
+        args = argparse.Namespace(**{**DEFAULTS, **values, "resume": True, "out": args.out})
+    args.ranges = _ranges(parser, args.ranges)
+    _check_args(parser, args)
+    args.parser = parser
+    return args
 
 
 def _out_dir(args) -> Path:
@@ -228,27 +353,48 @@ def _out_dir(args) -> Path:
     return Path("wmrjax-runs") / stamp
 
 
+def _initial_gains(parser: argparse.ArgumentParser, path: str | None):
+    """Gains.paper(), or those of --init-gains; a bad file is a usage error."""
+    from wmrjax import Gains
+    from wmrjax.validation import check_gains
+
+    if path is None:
+        return Gains.paper()
+    try:
+        gains = Gains.load(path)
+        check_gains(gains)
+    except OSError as exc:
+        parser.error(f"--init-gains {path}: {exc.strerror}")
+    except ValueError as exc:
+        parser.error(
+            f"--init-gains {exc}" if str(exc).startswith(path) else f"--init-gains {path}: {exc}"
+        )
+    return gains
+
+
 def main(argv=None) -> dict:
-    args = build_parser().parse_args(argv)
-    if args.resume and not args.out:
-        raise SystemExit("error: --resume needs --out DIR of the run to continue")
+    args = parse_args(argv)
+    parser = args.parser
+    del args.parser
     out = _out_dir(args)
-    if args.resume:
-        saved = json.loads((out / "config.json").read_text())
-        args = argparse.Namespace(**{**saved, "resume": True, "out": str(out)})
-    _check_args(args)
     configure_cpu(strict=False)  # every core a device, whole loops as one kernel; before any array
     jax.config.update("jax_enable_x64", not args.float32)
+    if args.compile_cache:
+        enable_compile_cache()
     from tuning.run import tune  # after the precision is set
 
-    out.mkdir(parents=True, exist_ok=True)
+    gains0 = _initial_gains(parser, args.init_gains)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        parser.error(f"--out {out}: cannot create the directory ({exc.strerror})")
     print(f"output directory: {out.resolve()}", flush=True)
-    config = {k: v for k, v in vars(args).items() if k not in ("resume",)}
+    config = {k: v for k, v in vars(args).items() if k not in ("resume", "config")}
     config["out"] = str(out)
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
     versions = {"python": platform.python_version(), "jax": jax.__version__}
     started = time.perf_counter()
-    result = tune(args, out, versions)
+    result = tune(args, out, versions, gains0)
     print(f"done in {time.perf_counter() - started:.1f} s; results in {out.resolve()}")
     return result
 

@@ -15,9 +15,8 @@ from tuning.harness import run
 from tuning.objective import Horizon, batch_loss
 from tuning.outputs import plot_losses, plot_paper_tracking, write_history, write_json
 from tuning.params import Bounds, project, to_gains, to_vector
-from wmrjax import CostConfig, Gains, sample_scenarios
+from wmrjax import CostConfig, Gains, SampleRanges, sample_scenarios
 from wmrjax.devices import replicate
-from wmrjax.validation import check_gains
 
 DT_CHECK_TOLERANCE = 0.02  # relative change of the held-out loss at dt/4 that flags an artefact
 REACH_TOLERANCE = 0.02  # "reached the other's best" means within 2 % of it
@@ -61,23 +60,28 @@ def _best_heldout(history: list[dict]) -> float:
     return min(row["heldout_loss"] for row in history if "heldout_loss" in row)
 
 
-def tune(args, out: Path, versions: dict) -> dict:
+def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
+    """Tune from gains0 with the settings `args` (those of `tuning.optimize`); write to out."""
     started = time.perf_counter()
-    cost = CostConfig(args.effort_weight, args.error_start, args.divergence_penalty)
+    cost = CostConfig(
+        effort_weight=args.effort_weight,
+        error_start=args.error_start,
+        divergence_penalty=args.divergence_penalty,
+        barrier_width=args.barrier_width,
+    )
     horizon = Horizon(args.dt, args.t_final)
     bounds = Bounds() if args.bounds else None
-    gains0 = Gains.load(args.init_gains) if args.init_gains else Gains.paper()
-    check_gains(gains0)
+    ranges = SampleRanges(**{k: tuple(v) for k, v in args.ranges.items()})
     theta0 = replicate(project(to_vector(gains0), bounds))  # one placement: compile once
     heldout_seed = args.seed + 1000 if args.heldout_seed is None else args.heldout_seed
-    heldout = heldout_batch(heldout_seed, args.heldout_size)
+    heldout = heldout_batch(heldout_seed, args.heldout_size, ranges)
     key = jax.random.PRNGKey(args.seed)
-    first_batch = sample_scenarios(key, args.batch_size)
+    first_batch = sample_scenarios(key, args.batch_size, ranges)
 
     def train_batch(iteration):
         if args.fixed_batch:
             return first_batch
-        return sample_scenarios(jax.random.fold_in(key, iteration), args.batch_size)
+        return sample_scenarios(jax.random.fold_in(key, iteration), args.batch_size, ranges)
 
     evaluations = {}  # theta bytes -> evaluation: the harness and the report ask for the same ones
 

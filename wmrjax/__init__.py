@@ -1,13 +1,15 @@
 """wmrjax: a differentiable JAX simulator and gain tuner for slipping wheeled robots."""
 
+from wmrjax.compile_cache import enable_compile_cache
 from wmrjax.control import AdaptiveGains, ControlOutput
+from wmrjax.costs import CostConfig, Costs
 from wmrjax.divergence import DivergenceLimits, Reason
 from wmrjax.gains import Gains
+from wmrjax.metrics import Metrics, trajectory_metrics
 from wmrjax.plant import plant_derivative, plant_rates
+from wmrjax.presets import figure_eight, heavier_robot, slip_window
 from wmrjax.robot import RobotParams, coriolis_matrix, mass_matrix
 from wmrjax.rollout import (
-    CostConfig,
-    Costs,
     Trajectory,
     simulate,
     simulate_batch,
@@ -35,6 +37,7 @@ __all__ = [
     "Costs",
     "DivergenceLimits",
     "Gains",
+    "Metrics",
     "Reason",
     "RobotParams",
     "SampleRanges",
@@ -46,6 +49,9 @@ __all__ = [
     "TargetState",
     "Trajectory",
     "coriolis_matrix",
+    "enable_compile_cache",
+    "figure_eight",
+    "heavier_robot",
     "mass_matrix",
     "nominal_scenario",
     "paper_scenario",
@@ -56,7 +62,9 @@ __all__ = [
     "signals_at",
     "simulate",
     "simulate_batch",
+    "slip_window",
     "stack_scenarios",
     "tracking_cost",
     "tracking_cost_batch",
+    "trajectory_metrics",
 ]

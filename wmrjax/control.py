@@ -16,10 +16,15 @@ from jax import Array
 
 
 class AdaptiveGains(NamedTuple):
-    """The robust controller's online gains (constant zero for FL)."""
+    """The robust controller's online gains (constant zero for FL).
 
-    gamma_hat: Array  # () Γ̂, m/s: kinematic robust gain (bound on the slip term χ)
-    y_hat: Array  # () Ŷ, N·m: dynamic robust gain (bound on the lumped uncertainty d)
+    Fields:
+        gamma_hat: () Γ̂, m/s: kinematic robust gain (bound on the slip term χ).
+        y_hat: () Ŷ, N·m: dynamic robust gain (bound on the lumped uncertainty d).
+    """
+
+    gamma_hat: Array
+    y_hat: Array
 
     @classmethod
     def zeros(cls, dtype=None) -> "AdaptiveGains":
@@ -29,9 +34,16 @@ class AdaptiveGains(NamedTuple):
 
 
 class ControlOutput(NamedTuple):
-    """One evaluation of a controller."""
+    """One evaluation of a controller.
 
-    torque: Array  # (2,) N·m, (τ_R, τ_L)
-    adaptive_rate: AdaptiveGains  # d/dt of the adaptive gains
-    error: Array  # (2,) m, e = ζ - (C, 0)
-    s: Array  # (2,) rad/s, s = v - v_c
+    Fields:
+        torque: (2,) N·m, (τ_R, τ_L).
+        adaptive_rate: `AdaptiveGains`, d/dt of the adaptive gains (m/s², N·m/s).
+        error: (2,) m, e = ζ - (C, 0).
+        s: (2,) rad/s, s = v - v_c.
+    """
+
+    torque: Array
+    adaptive_rate: AdaptiveGains
+    error: Array
+    s: Array

@@ -1,4 +1,11 @@
-"""Divergence as data: why a rollout stopped being meaningful, as an integer code."""
+"""Divergence as data: how far a state is from the limits, and why a rollout stopped.
+
+Each limit has a signed margin, positive while healthy. The rollout keeps the
+margins of the last healthy state, so that it can place the crossing between
+two steps (`crossing_fraction`): the time of divergence is then a smooth
+function of the gains and the scenario, and a penalty on the horizon lost to
+divergence has a gradient.
+"""
 
 import enum
 from typing import NamedTuple
@@ -24,12 +31,59 @@ class Reason(enum.IntEnum):
 
 
 class DivergenceLimits(NamedTuple):
-    """Bounds past which a state counts as diverged (a pytree: may be traced)."""
+    """Bounds past which a state counts as diverged (a pytree: may be traced).
 
-    error_max: float = 20.0  # m, bound on ‖e‖ (the paper's start has ‖e‖ = 3.5 m)
-    zeta1_min: float = 0.05  # m, bound on |ζ1| (h of (14) is singular at ζ1 = 0)
-    wheel_speed_max: float = 1.0e3  # rad/s (50 m/s at the rim)
-    adaptive_max: float = 1.0e8  # bound on Γ̂ (m/s) and Ŷ (N·m)
+    A target that starts at the tracked point's axle line (|ζ1| < zeta1_min at
+    t = 0, for example a target at the robot's own position) is flagged SINGULAR
+    at t = 0: the law (15) cannot steer towards it.
+
+    Fields:
+        error_max: m, bound on ‖e‖ (the paper's start has ‖e‖ = 3.5 m).
+        zeta1_min: m, bound on |ζ1|, the target's distance ahead of the axle
+            (h of (14) is singular at ζ1 = 0).
+        wheel_speed_max: rad/s, bound on |φ̇_R|, |φ̇_L| (10³ rad/s is 50 m/s at the rim).
+        adaptive_max: bound on Γ̂ (m/s) and Ŷ (N·m).
+    """
+
+    error_max: float = 20.0
+    zeta1_min: float = 0.05
+    wheel_speed_max: float = 1.0e3
+    adaptive_max: float = 1.0e8
+
+
+class Margins(NamedTuple):
+    """Signed distances of a state to the limits: > 0 inside, < 0 past the limit.
+
+    Fields:
+        error: m², error_max² - ‖e‖².
+        zeta1: m, |ζ1| - zeta1_min.
+        state: dimensionless, 1 - the largest of max|φ̇|/wheel_speed_max and
+            max(Γ̂, Ŷ)/adaptive_max.
+    """
+
+    error: Array
+    zeta1: Array
+    state: Array
+
+
+def margins(
+    signals: Signals,
+    pose: Array,
+    wheel_speed: Array,
+    adaptive,
+    model: RobotParams,
+    limits: DivergenceLimits,
+) -> Margins:
+    """The `Margins` of a closed-loop state; signals: the time-only inputs at its time."""
+    zeta, _ = target_in_body(signals.target, pose, heading(pose[2], signals.t))
+    error = tracking_error(zeta, model)
+    speed = jnp.max(jnp.abs(wheel_speed)) / limits.wheel_speed_max
+    gains = jnp.max(jnp.abs(jnp.stack(jax.tree.leaves(adaptive)))) / limits.adaptive_max
+    return Margins(
+        error=limits.error_max**2 - jnp.sum(error**2),
+        zeta1=jnp.abs(zeta[0]) - limits.zeta1_min,
+        state=1.0 - jnp.maximum(speed, gains),
+    )
 
 
 def health(
@@ -39,30 +93,39 @@ def health(
     adaptive,
     model: RobotParams,
     limits: DivergenceLimits,
-) -> Array:
-    """Reason code (int32) of a closed-loop state; Reason.NONE if healthy.
+) -> tuple[Array, Margins]:
+    """(Reason code (int32), `Margins`) of a closed-loop state; Reason.NONE if healthy.
 
     signals: the time-only inputs at the state's time; model: the controller's robot model.
     """
-    zeta, _ = target_in_body(signals.target, pose, heading(pose[2], signals.t))
-    error = tracking_error(zeta, model)
+    m = margins(signals, pose, wheel_speed, adaptive, model, limits)
     leaves = [pose, wheel_speed, *jax.tree.leaves(adaptive)]
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
-    state_bound = (jnp.max(jnp.abs(wheel_speed)) > limits.wheel_speed_max) | (
-        jnp.max(jnp.abs(jnp.stack(jax.tree.leaves(adaptive)))) > limits.adaptive_max
-    )
-    return jnp.select(
-        [
-            ~finite,
-            jnp.sum(error**2) > limits.error_max**2,
-            jnp.abs(zeta[0]) < limits.zeta1_min,
-            state_bound,
-        ],
-        [
-            int(Reason.NONFINITE),
-            int(Reason.ERROR_BOUND),
-            int(Reason.SINGULAR),
-            int(Reason.STATE_BOUND),
-        ],
+    reason = jnp.select(
+        [~finite, m.error < 0, m.zeta1 < 0, m.state < 0],
+        [int(Reason.NONFINITE), int(Reason.ERROR_BOUND), int(Reason.SINGULAR)]
+        + [int(Reason.STATE_BOUND)],
         default=int(Reason.NONE),
     ).astype(jnp.int32)
+    return reason, m
+
+
+def crossing_fraction(before: Margins, after: Margins, reason: Array) -> Array:
+    """Where in a step (0 to 1) the margin of `reason` crossed 0, by linear interpolation.
+
+    before: margins of the last healthy state; after: of the first unhealthy one.
+    A non-finite state has no margin to interpolate: the crossing is put at the
+    end of the step (1).
+    """
+
+    def crossed_margin(m: Margins) -> Array:
+        return jnp.where(
+            reason == int(Reason.ERROR_BOUND),
+            m.error,
+            jnp.where(reason == int(Reason.SINGULAR), m.zeta1, m.state),
+        )
+
+    m0, m1 = crossed_margin(before), crossed_margin(after)
+    crossed = (reason >= int(Reason.ERROR_BOUND)) & (m0 > m1)
+    m1 = jnp.where(crossed, m1, m0 - 1.0)  # a safe denominator where there is no crossing
+    return jnp.where(crossed, jnp.clip(m0 / (m0 - m1), 0.0, 1.0), 1.0)

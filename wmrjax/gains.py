@@ -5,21 +5,34 @@ import os
 from typing import NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
+
+SHAPES = {"lam": (2,), "k": (2,), "h": (), "psi": (), "varsigma": (), "kappa": ()}
 
 
 class Gains(NamedTuple):
     """Gains of the two-loop controller (the FL baseline uses lam and k only).
 
-    Units are those of the robust controller; FL's k is then in 1/s.
+    Build them from plain numbers with `Gains.create` (or `Gains.paper()`);
+    every field is an array. Units are those of the robust controller; FL's k
+    is then in 1/s.
+
+    Fields:
+        lam: (2,) Λ diagonal, 1/s: outer-loop error decay rates.
+        k: (2,) K diagonal, N·m·s/rad: inner-loop damping of s = v - v_c.
+        h: () H, 1/s: adaptation rate of the kinematic robust gain Γ̂ (m/s).
+        psi: () Ψ, N·m·s/rad per s: adaptation rate of the dynamic robust gain Ŷ (N·m).
+        varsigma: () ς, m: boundary layer of the kinematic robust term.
+        kappa: () κ, rad/s: boundary layer of the dynamic robust term.
     """
 
-    lam: Array  # (2,) Λ diagonal, 1/s: outer-loop error decay rates
-    k: Array  # (2,) K diagonal, N·m·s/rad: inner-loop damping of s = v - v_c
-    h: Array  # () H, 1/s: adaptation rate of the kinematic robust gain Γ̂ (m/s)
-    psi: Array  # () Ψ, N·m·s/rad per s: adaptation rate of the dynamic robust gain Ŷ (N·m)
-    varsigma: Array  # () ς, m: boundary layer of the kinematic robust term
-    kappa: Array  # () κ, rad/s: boundary layer of the dynamic robust term
+    lam: Array
+    k: Array
+    h: Array
+    psi: Array
+    varsigma: Array
+    kappa: Array
 
     @classmethod
     def paper(cls) -> "Gains":
@@ -34,12 +47,20 @@ class Gains(NamedTuple):
 
     @classmethod
     def create(cls, *, lam, k, h, psi, varsigma, kappa) -> "Gains":
-        """Gains as float arrays of the default dtype from plain numbers."""
+        """Gains as float arrays of the default dtype from plain numbers.
 
-        def arr(x):
-            return jnp.asarray(x, dtype=jnp.result_type(float))
-
-        return cls(arr(lam), arr(k), arr(h), arr(psi), arr(varsigma), arr(kappa))
+        lam and k take two numbers (the diagonals), the others one; a wrong
+        shape raises ValueError naming the field.
+        """
+        values = dict(lam=lam, k=k, h=h, psi=psi, varsigma=varsigma, kappa=kappa)
+        for name, value in values.items():
+            if np.shape(value) != SHAPES[name]:
+                example = "[2.0, 2.0]" if SHAPES[name] else "5.0"
+                raise ValueError(
+                    f"gains.{name} must have shape {SHAPES[name]}, got {np.shape(value)} "
+                    f"({value!r}); for example {name}={example}"
+                )
+        return cls(**{n: jnp.asarray(v, dtype=jnp.result_type(float)) for n, v in values.items()})
 
     def to_dict(self) -> dict:
         """Plain-float dict: {"lam": [Λ1, Λ2], "k": [K1, K2], "h": H, ...}."""
@@ -68,6 +89,16 @@ class Gains(NamedTuple):
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Gains":
-        """Read gains written by `save` (or by hand in the same format)."""
+        """Read gains written by `save` (or by hand in the same format).
+
+        A file that is not JSON, or holds the wrong keys or shapes, raises
+        ValueError naming the file; a missing file raises FileNotFoundError.
+        """
         with open(path) as f:
-            return cls.from_dict(json.load(f))
+            text = f.read()
+        try:
+            return cls.from_dict(json.loads(text))
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path} is not valid JSON: {exc}") from None
+        except (ValueError, TypeError, AttributeError) as exc:
+            raise ValueError(f"{path}: {exc}") from None

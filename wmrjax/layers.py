@@ -18,11 +18,15 @@ import jax.numpy as jnp
 from jax import Array
 
 
+def safe_sqrt(x: Array) -> Array:
+    """√x for x ≥ 0, with gradient 0 (not inf or NaN) at x = 0; 0 for x ≤ 0."""
+    positive = x > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+
+
 def safe_norm(x: Array) -> Array:
     """‖x‖ over the last axis, with gradient 0 (not NaN) at x = 0."""
-    sq = jnp.sum(x**2, axis=-1)
-    positive = sq > 0
-    return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
+    return safe_sqrt(jnp.sum(x**2, axis=-1))
 
 
 def layer_direction(x: Array, width: Array) -> Array:

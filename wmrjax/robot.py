@@ -12,17 +12,28 @@ class RobotParams(NamedTuple):
     """Physical parameters of the differential-drive robot (Table 1, SI units).
 
     Every field is a scalar (or a batch of scalars after stacking scenarios).
+
+    Fields:
+        m_g: platform mass, kg.
+        i_g: platform yaw inertia about G, kg·m².
+        a: distance M→G along the body x axis, m.
+        c: look-ahead distance M→P (the tracked point), m.
+        m_w: mass of one driving wheel, kg.
+        i_w: inertia of one wheel about its axle, kg·m².
+        i_d: inertia of one wheel about a diameter, kg·m².
+        b: half the axle length, m.
+        r: wheel radius, m.
     """
 
-    m_g: float = 10.0  # platform mass, kg
-    i_g: float = 5.0  # platform yaw inertia about G, kg·m²
-    a: float = 0.2  # distance M→G along the body x axis, m
-    c: float = 0.5  # look-ahead distance M→P (the tracked point), m
-    m_w: float = 2.0  # mass of one driving wheel, kg
-    i_w: float = 0.1  # inertia of one wheel about its axle, kg·m²
-    i_d: float = 0.05  # inertia of one wheel about a diameter, kg·m²
-    b: float = 0.25  # half the axle length, m
-    r: float = 0.05  # wheel radius, m
+    m_g: float = 10.0
+    i_g: float = 5.0
+    a: float = 0.2
+    c: float = 0.5
+    m_w: float = 2.0
+    i_w: float = 0.1
+    i_d: float = 0.05
+    b: float = 0.25
+    r: float = 0.05
 
     def scaled_inertia(self, factor: float) -> "RobotParams":
         """The same robot with masses and inertias multiplied by ``factor``.

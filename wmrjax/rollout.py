@@ -10,6 +10,8 @@ one carry per block and recomputes one block at a time.
 A rollout whose next state is unhealthy (`wmrjax.divergence.health`) is frozen
 at its last healthy state: every later sample repeats it, costs stop growing
 and the loss gets `CostConfig.divergence_penalty` per second of horizon lost.
+The time of divergence is placed between the two steps by interpolating the
+margin to the limit crossed, so that it, and the penalty, have gradients.
 The frozen branch steps a dummy copy of the initial state, so no NaN or inf
 from the diverged state can reach a gradient.
 """
@@ -23,12 +25,14 @@ from jax import Array
 
 from wmrjax import feedback_linearization, robust
 from wmrjax.control import AdaptiveGains, ControlOutput
+from wmrjax.costs import CostConfig, Costs, barrier_rate, integrated_costs
 from wmrjax.devices import over_devices
-from wmrjax.divergence import DivergenceLimits, health
+from wmrjax.divergence import DivergenceLimits, Margins, crossing_fraction, health
 from wmrjax.fusion import materialize
 from wmrjax.gains import Gains
 from wmrjax.integrators import rk4
 from wmrjax.plant import plant_rates
+from wmrjax.robot import RobotParams
 from wmrjax.scenario import Scenario
 from wmrjax.signals import Signals, rk4_node_signals, signals_at
 from wmrjax.validation import check_call
@@ -37,67 +41,88 @@ BLOCK_STEPS = 100  # steps whose time-only signals are evaluated together (and r
 CONTROLLERS = {"robust": robust.control, "fl": feedback_linearization.control}
 
 
-class CostConfig(NamedTuple):
-    """How a rollout is scored (a pytree: may be traced, e.g. swept with vmap)."""
-
-    effort_weight: float = 1e-6  # 1/(N·m)²: weight of ∫‖τ‖²dt (N·m)²s against ∫‖e‖²dt m²s
-    error_start: float = 0.0  # s: ∫‖e‖²dt counts from this time (skip the initial transient)
-    divergence_penalty: float = 25.0  # m²: loss per second of horizon left at divergence
-
-
-class Costs(NamedTuple):
-    """Integrated costs of one rollout."""
-
-    error: Array  # () m²·s, ∫‖e‖²dt from error_start until divergence
-    torque: Array  # () (N·m)²·s, ∫‖τ‖²dt until divergence
-    loss: Array  # () error + effort_weight·torque + divergence_penalty·(t_final - t_diverged)
-    diverged: Array  # () bool
-    t_diverged: Array  # () s; +inf when the rollout stayed healthy
-    reason: Array  # () int32 `wmrjax.divergence.Reason`
-
-
 class Trajectory(NamedTuple):
-    """A rollout sampled at every step, t = 0, dt, ..., t_final (N = n_steps + 1)."""
+    """A rollout sampled at every step, t = 0, dt, ..., t_final (N = n_steps + 1).
 
-    t: Array  # (N,) s
-    pose: Array  # (N, 3) (x_M m, y_M m, θ rad)
-    target: Array  # (N, 2) m, p_D(t)
-    error: Array  # (N, 2) m, e = ζ - (C, 0)
-    s: Array  # (N, 2) rad/s, v - v_c
-    wheel_speed: Array  # (N, 2) rad/s
-    torque: Array  # (N, 2) N·m
-    gamma_hat: Array  # (N,) m/s
-    y_hat: Array  # (N,) N·m
-    diverged: Array  # () bool
-    t_diverged: Array  # () s; +inf when the rollout stayed healthy
-    reason: Array  # () int32 `wmrjax.divergence.Reason`
+    After divergence every sample repeats the last healthy one.
 
+    Fields:
+        t: (N,) s.
+        pose: (N, 3) (x_M m, y_M m, θ rad), the axle midpoint M and the heading.
+        point: (N, 2) m, the tracked point P = M + c·(cos θ, sin θ), with the
+            controller's c (`scenario.estimate.c`): the point driven onto the target.
+        target: (N, 2) m, the target D, p_D(t).
+        error: (N, 2) m, e = ζ - (c, 0) = R(θ)(p_D - P), in the body frame.
+        s: (N, 2) rad/s, s = v - v_c.
+        v_c: (N, 2) rad/s, the wheel-speed command of the kinematic law (15).
+        wheel_speed: (N, 2) rad/s, v = (φ̇_R, φ̇_L).
+        torque: (N, 2) N·m, (τ_R, τ_L).
+        gamma_hat: (N,) m/s, Γ̂.
+        y_hat: (N,) N·m, Ŷ.
+        slip: (N, 3) m/s, (γ̇_R, γ̇_L, η̇), the true slips (unknown to the controller).
+        disturbance: (N, 2) N·m, τ_d.
+        diverged: () bool.
+        t_diverged: () s, as in `Costs`; +inf when the rollout stayed healthy.
+        reason: () int32 `wmrjax.divergence.Reason`.
+    """
 
-class LoopState(NamedTuple):
-    """State of the closed-loop ODE that the rollout integrates."""
-
-    pose: Array  # (3,) (x_M m, y_M m, θ rad)
-    wheel_speed: Array  # (2,) rad/s
-    adaptive: AdaptiveGains  # the controller's state
-    cost_error: Array  # () m²·s, running ∫‖e‖²dt
-    cost_torque: Array  # () (N·m)²·s, running ∫‖τ‖²dt
-
-
-class _Sample(NamedTuple):
+    t: Array
     pose: Array
+    point: Array
     target: Array
     error: Array
     s: Array
+    v_c: Array
     wheel_speed: Array
     torque: Array
     gamma_hat: Array
     y_hat: Array
+    slip: Array
+    disturbance: Array
+    diverged: Array
+    t_diverged: Array
+    reason: Array
+
+
+class LoopState(NamedTuple):
+    """State of the closed-loop ODE that the rollout integrates.
+
+    Fields:
+        pose: (3,) (x_M m, y_M m, θ rad).
+        wheel_speed: (2,) rad/s.
+        adaptive: `AdaptiveGains`, the controller's state.
+        cost_error: m²·s, running ∫‖e‖²dt.
+        cost_torque: (N·m)²·s, running ∫‖τ‖²dt.
+    """
+
+    pose: Array
+    wheel_speed: Array
+    adaptive: AdaptiveGains
+    cost_error: Array
+    cost_torque: Array
+
+
+class _Sample(NamedTuple):
+    pose: Array
+    point: Array
+    target: Array
+    error: Array
+    s: Array
+    v_c: Array
+    wheel_speed: Array
+    torque: Array
+    gamma_hat: Array
+    y_hat: Array
+    slip: Array
+    disturbance: Array
 
 
 class _Carry(NamedTuple):
     y: LoopState  # last healthy state
+    margins: Margins  # of y
+    barrier: Array  # s, ∫φ dt so far (trapezoids on the steps' margins; see `CostConfig`)
     status: Array  # int32 Reason
-    k_diverged: Array  # int32 step index of the first unhealthy state
+    t_diverged: Array  # s, +inf while healthy
     last: _Sample | None  # last recorded sample (frozen after divergence)
 
 
@@ -124,16 +149,21 @@ def closed_loop(controller, plant):
     return vector_field
 
 
-def _sample(u: Signals, y: LoopState, out: ControlOutput) -> _Sample:
+def _sample(u: Signals, y: LoopState, out: ControlOutput, model: RobotParams) -> _Sample:
+    theta = y.pose[2]
     return _Sample(
         pose=y.pose,
+        point=y.pose[:2] + model.c * jnp.stack([jnp.cos(theta), jnp.sin(theta)]),
         target=u.target.pos,
         error=out.error,
         s=out.s,
+        v_c=y.wheel_speed - out.s,
         wheel_speed=y.wheel_speed,
         torque=out.torque,
         gamma_hat=y.adaptive.gamma_hat,
         y_hat=y.adaptive.y_hat,
+        slip=u.slip_vel,
+        disturbance=u.disturbance,
     )
 
 
@@ -142,14 +172,15 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
     vector_field = closed_loop(CONTROLLERS[controller], plant)
     step = rk4(vector_field, dt)
     args = (gains, scenario, cost)
+    model = scenario.estimate
     zero = jnp.zeros((), dtype)
     y0 = LoopState(scenario.pose0, jnp.zeros(2, dtype), AdaptiveGains.zeros(dtype), zero, zero)
 
     def check(u, y):
-        return health(u, y.pose, y.wheel_speed, y.adaptive, scenario.estimate, limits)
+        return health(u, y.pose, y.wheel_speed, y.adaptive, model, limits)
 
     def sample_at(u, y):
-        return _sample(u, y, vector_field(u, y, args)[1])
+        return _sample(u, y, vector_field(u, y, args)[1], model)
 
     block = min(BLOCK_STEPS, n_steps)
     n_blocks = -(-n_steps // block)  # the last block may run past n_steps: those steps are no-ops
@@ -159,12 +190,19 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
         alive = (carry.status == 0) & (k < n_steps)
         y_in = _where(alive, carry.y, y0)  # frozen rollouts step a harmless dummy
         y_next, out = step(nodes[0].t, y_in, args, nodes)
-        reason = check(nodes[2], y_next)
-        status = jnp.where(alive, reason, carry.status)
-        y = _where(alive & (reason == 0), y_next, carry.y)
-        k_diverged = jnp.where(alive & (reason != 0), k + 1, carry.k_diverged)
-        last = _where(alive, _sample(nodes[0], y_in, out), carry.last) if record else None
-        return _Carry(y, status, k_diverged, last), last
+        reason, margins_next = check(nodes[2], y_next)
+        healthy = alive & (reason == 0)
+        crossing = nodes[0].t + dt * crossing_fraction(carry.margins, margins_next, reason)
+        phi = barrier_rate(carry.margins.zeta1, cost) + barrier_rate(margins_next.zeta1, cost)
+        next_carry = _Carry(
+            y=_where(healthy, y_next, carry.y),
+            margins=_where(healthy, margins_next, carry.margins),
+            barrier=jnp.where(healthy, carry.barrier + dt / 2 * phi, carry.barrier),
+            status=jnp.where(alive, reason, carry.status),
+            t_diverged=jnp.where(alive & (reason != 0), crossing, carry.t_diverged),
+            last=_where(alive, _sample(nodes[0], y_in, out, model), carry.last) if record else None,
+        )
+        return next_carry, next_carry.last
 
     # the backward pass recomputes one block at a time: memory for one carry per block
     @functools.partial(jax.checkpoint, prevent_cse=False)
@@ -174,25 +212,24 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
         return jax.lax.scan(step_body, carry, (steps, nodes))
 
     u0 = signals_at(scenario, zero)
-    status0 = check(u0, y0)
-    carry0 = _Carry(y0, status0, jnp.zeros((), jnp.int32), sample_at(u0, y0) if record else None)
+    status0, margins0 = check(u0, y0)
+    carry0 = _Carry(
+        y=y0,
+        margins=margins0,
+        barrier=zero,
+        status=status0,
+        t_diverged=jnp.where(status0 != 0, zero, jnp.inf),
+        last=sample_at(u0, y0) if record else None,
+    )
     starts = block * jnp.arange(n_blocks, dtype=jnp.int32)
     final, samples = jax.lax.scan(block_body, carry0, starts)
 
-    diverged = final.status != 0
-    t_end = n_steps * dt
-    t_diverged = jnp.where(diverged, final.k_diverged.astype(dtype) * dt, jnp.inf)
+    t_final = n_steps * dt
     if not record:
-        lost = jnp.where(diverged, t_end - t_diverged, 0.0)
-        loss = (
-            final.y.cost_error
-            + cost.effort_weight * final.y.cost_torque
-            + cost.divergence_penalty * lost
-        )
-        return Costs(
-            final.y.cost_error, final.y.cost_torque, loss, diverged, t_diverged, final.status
-        )
-    u_last = signals_at(scenario, jnp.asarray(t_end, dtype))
+        totals = (final.y.cost_error, final.y.cost_torque, final.barrier)
+        return integrated_costs(totals, cost, t_final, final.t_diverged, final.status)
+    diverged = final.status != 0
+    u_last = signals_at(scenario, jnp.asarray(t_final, dtype))
     last = _where(diverged, final.last, sample_at(u_last, _where(diverged, y0, final.y)))
     samples = jax.tree.map(
         lambda seq, x: jnp.concatenate([seq.reshape(-1, *x.shape)[:n_steps], x[None]]),
@@ -203,7 +240,7 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
         t=jnp.arange(n_steps + 1, dtype=dtype) * dt,
         **samples._asdict(),
         diverged=diverged,
-        t_diverged=t_diverged,
+        t_diverged=final.t_diverged,
         reason=final.status,
     )
 
@@ -232,7 +269,7 @@ def simulate(
     Works under jit (dt, t_final, controller, plant static), vmap and grad.
     Concrete bad inputs raise ValueError naming the field.
     """
-    n_steps = check_call(gains, scenario, controller, dt, t_final, CONTROLLERS)
+    n_steps = check_call(gains, scenario, controller, dt, t_final, CONTROLLERS, limits=limits)
     return _rollout_jit(
         gains,
         scenario,
@@ -263,7 +300,9 @@ def tracking_cost(
     integrals are RK4 quadratures (the integrands are states of the ODE).
     Differentiate `Costs.loss` (or any field) with jax.grad / jax.jacfwd.
     """
-    n_steps = check_call(gains, scenario, controller, dt, t_final, CONTROLLERS, cost=cost)
+    n_steps = check_call(
+        gains, scenario, controller, dt, t_final, CONTROLLERS, limits=limits, cost=cost
+    )
     return _rollout_jit(
         gains,
         scenario,
@@ -291,7 +330,7 @@ def simulate_batch(
 
     The batch is split over all devices (`wmrjax.devices.over_devices`).
     """
-    check_call(gains, scenarios, controller, dt, t_final, CONTROLLERS, batch_ndim=1)
+    check_call(gains, scenarios, controller, dt, t_final, CONTROLLERS, limits=limits, batch_ndim=1)
     fn = functools.partial(
         simulate, controller=controller, dt=dt, t_final=t_final, limits=limits, plant=plant
     )
@@ -314,7 +353,17 @@ def tracking_cost_batch(
     The batch is split over all devices (`wmrjax.devices.over_devices`); this is
     the entry point the tuner uses too.
     """
-    check_call(gains, scenarios, controller, dt, t_final, CONTROLLERS, cost=cost, batch_ndim=1)
+    check_call(
+        gains,
+        scenarios,
+        controller,
+        dt,
+        t_final,
+        CONTROLLERS,
+        limits=limits,
+        cost=cost,
+        batch_ndim=1,
+    )
     fn = functools.partial(
         tracking_cost, controller=controller, dt=dt, t_final=t_final, limits=limits, plant=plant
     )

@@ -12,65 +12,127 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from wmrjax.fusion import materialize
 from wmrjax.robot import INERTIAL_FIELDS, RobotParams
 
 ESTIMATE_FACTOR = 0.8  # default controller model: 80 % of the true masses and inertias
 
 
 class SlipProfile(NamedTuple):
-    """Slip velocities (γ̇_R, γ̇_L, η̇), m/s, switched on for t_on < t < t_off.
+    """Slip velocities (γ̇_R, γ̇_L, η̇), m/s, switched on between t_on and t_off.
 
-    value = bias + amp·sin(freq·t + phase) inside the window, 0 outside.
+    value = window(t)·(bias + amp·sin(freq·t + phase)). The window rises from 0
+    to 1 over [t_on, t_on + ramp] and falls over [t_off - ramp, t_off], each
+    edge a C¹ cubic (smoothstep), so the slips and the losses are differentiable
+    in t_on and t_off. ramp = 0 is a hard step: the slip velocity jumps, the
+    acceleration gets no impulse, and the derivatives in t_on, t_off are 0.
+
+    Fields:
+        bias: (3,) m/s.
+        amp: (3,) m/s.
+        freq: (3,) rad/s.
+        phase: (3,) rad.
+        t_on: () s, the slips start here.
+        t_off: () s, and end here (+inf: never).
+        ramp: () s, ≥ 0, the duration of each edge of the window.
     """
 
-    bias: Array  # (3,) m/s
-    amp: Array  # (3,) m/s
-    freq: Array  # (3,) rad/s
-    phase: Array  # (3,) rad
-    t_on: Array  # () s
-    t_off: Array  # () s; +inf for "never switched off"
+    bias: Array
+    amp: Array
+    freq: Array
+    phase: Array
+    t_on: Array
+    t_off: Array
+    ramp: Array
 
 
 class Sinusoid(NamedTuple):
-    """bias + amp·sin(freq·t + phase), per channel (the disturbance τ_d in N·m)."""
+    """bias + amp·sin(freq·t + phase), per channel: the disturbance τ_d.
 
-    bias: Array  # (2,)
-    amp: Array  # (2,)
-    freq: Array  # (2,) rad/s
-    phase: Array  # (2,) rad
+    Fields:
+        bias: (2,) N·m.
+        amp: (2,) N·m.
+        freq: (2,) rad/s.
+        phase: (2,) rad.
+    """
+
+    bias: Array
+    amp: Array
+    freq: Array
+    phase: Array
 
 
 class Target(NamedTuple):
-    """Target point D: p_D(t) = p0 + vel·t + amp·sin(freq·t + phase), m."""
+    """Target point D: p_D(t) = p0 + vel·t + amp·sin(freq·t + phase), m, per axis.
 
-    p0: Array  # (2,) m
-    vel: Array  # (2,) m/s
-    amp: Array  # (2,) m
-    freq: Array  # (2,) rad/s
-    phase: Array  # (2,) rad
+    The robot tracks it with the point P a distance c ahead of its axle
+    (`Trajectory.point`). A target on the robot's axle line at t = 0 (for example
+    p0 at the robot's own position) makes h of (14) singular: such a rollout is
+    flagged `Reason.SINGULAR` at t = 0.
+
+    Fields:
+        p0: (2,) m, position at t = 0 (world frame).
+        vel: (2,) m/s, constant drift.
+        amp: (2,) m, oscillation amplitude per axis.
+        freq: (2,) rad/s.
+        phase: (2,) rad.
+    """
+
+    p0: Array
+    vel: Array
+    amp: Array
+    freq: Array
+    phase: Array
 
 
 class Scenario(NamedTuple):
-    """One simulated experiment; the robot starts at rest at `pose0`."""
+    """One simulated experiment; the robot starts at rest at `pose0`.
+
+    A batch is the same pytree with a leading axis on every leaf.
+
+    Fields:
+        slip: `SlipProfile`, the wheel slips.
+        disturbance: `Sinusoid`, τ_d in N·m.
+        target: `Target`.
+        pose0: (3,) (x_M m, y_M m, θ rad), the initial pose.
+        robot: `RobotParams`, the true plant.
+        estimate: `RobotParams`, the controllers' model (M̂, B̂, geometry).
+    """
 
     slip: SlipProfile
     disturbance: Sinusoid
     target: Target
-    pose0: Array  # (3,) (x_M m, y_M m, θ rad)
-    robot: RobotParams  # the true plant
-    estimate: RobotParams  # the controllers' model (M̂, B̂, geometry)
+    pose0: Array
+    robot: RobotParams
+    estimate: RobotParams
 
 
-def slip_at(slip: SlipProfile, t: Array) -> tuple[Array, Array]:
+def _edge(elapsed: Array, ramp: Array) -> tuple[Array, Array]:
+    """Smoothstep from 0 to 1 over `ramp` s of elapsed time, and its derivative in 1/s."""
+    smooth = ramp > 0
+    width = jnp.where(smooth, ramp, 1.0)
+    u = jnp.clip(elapsed, 0.0, width) / width  # clip first: no inf·0 in the gradient
+    value = jnp.where(smooth, u**2 * (3 - 2 * u), (elapsed > 0).astype(u.dtype))
+    rate = jnp.where(smooth, 6 * u * (1 - u) / width, 0.0)
+    return value, rate
+
+
+def slip_at(slip: SlipProfile, t: Array, anchor: Array | None = None) -> tuple[Array, Array]:
     """Slip velocities (3,) m/s and their exact time derivatives (3,) m/s² at time t.
 
-    The switch at t_on / t_off is a step in velocity that adds no impulse to the
-    acceleration.
+    With ramp = 0 the switch is a step in velocity that adds no impulse to the
+    acceleration. anchor: an unbatched float scalar, if any, with which the
+    terms that both outputs share are computed once (`wmrjax.fusion.materialize`).
     """
-    on = (t > slip.t_on) & (t < slip.t_off)
+    rise, rise_rate = _edge(t - slip.t_on, slip.ramp)
+    fall, fall_rate = _edge(slip.t_off - t, slip.ramp)
+    window, window_rate = rise * fall, rise_rate * fall - rise * fall_rate
     arg = slip.freq * t + slip.phase
-    vel = jnp.where(on, slip.bias + slip.amp * jnp.sin(arg), 0.0)
-    acc = jnp.where(on, slip.amp * slip.freq * jnp.cos(arg), 0.0)
+    base = slip.bias + slip.amp * jnp.sin(arg)
+    if anchor is not None:
+        window, base = materialize((window, base), anchor)
+    vel = window * base
+    acc = window_rate * base + window * slip.amp * slip.freq * jnp.cos(arg)
     return vel, acc
 
 
@@ -112,6 +174,7 @@ def paper_scenario() -> Scenario:
             phase=_array([0.0, math.pi / 2, 0.0]),
             t_on=_array(2.0),
             t_off=_array(math.inf),
+            ramp=_array(0.0),
         ),
         disturbance=Sinusoid(
             bias=_array([3.0, 2.5]),
@@ -147,18 +210,32 @@ class SampleRanges(NamedTuple):
     """Uniform ranges (low, high) that `sample_scenarios` draws from.
 
     The defaults bracket the paper's Section 4 (whose values are given in brackets).
+
+    Fields:
+        long_amp: γ̇_R, γ̇_L amplitude, m/s [2, 1.5].
+        long_freq: γ̇_R, γ̇_L frequency, rad/s [1, 0.5].
+        lateral: η̇ bias, m/s [0.5].
+        t_on: slip onset, s [2].
+        dist_bias: τ_d bias per wheel, N·m [3, 2.5].
+        dist_amp: τ_d amplitude, N·m [1, 1].
+        dist_freq: τ_d frequency, rad/s [0.5, 0.4].
+        estimate_factor: controller model / true robot, per inertial parameter [0.8].
+        target_speed: target drift speed, m/s [0.56].
+        target_heading: target drift direction, rad [0.46].
+        slip_ramp: s, edge of the slip window [0: a step].
     """
 
-    long_amp: tuple[float, float] = (0.5, 2.0)  # γ̇_R, γ̇_L amplitude, m/s [2, 1.5]
-    long_freq: tuple[float, float] = (0.3, 1.2)  # rad/s [1, 0.5]
-    lateral: tuple[float, float] = (-0.6, 0.6)  # η̇ bias, m/s [0.5]
-    t_on: tuple[float, float] = (1.0, 4.0)  # slip onset, s [2]
-    dist_bias: tuple[float, float] = (1.0, 4.0)  # τ_d bias per wheel, N·m [3, 2.5]
-    dist_amp: tuple[float, float] = (0.0, 1.5)  # τ_d amplitude, N·m [1, 1]
-    dist_freq: tuple[float, float] = (0.2, 1.0)  # rad/s [0.5, 0.4]
-    estimate_factor: tuple[float, float] = (0.6, 1.0)  # per inertial parameter [0.8]
-    target_speed: tuple[float, float] = (0.3, 0.8)  # m/s [0.56]
-    target_heading: tuple[float, float] = (0.0, 0.9)  # rad [0.46]
+    long_amp: tuple[float, float] = (0.5, 2.0)
+    long_freq: tuple[float, float] = (0.3, 1.2)
+    lateral: tuple[float, float] = (-0.6, 0.6)
+    t_on: tuple[float, float] = (1.0, 4.0)
+    dist_bias: tuple[float, float] = (1.0, 4.0)
+    dist_amp: tuple[float, float] = (0.0, 1.5)
+    dist_freq: tuple[float, float] = (0.2, 1.0)
+    estimate_factor: tuple[float, float] = (0.6, 1.0)
+    target_speed: tuple[float, float] = (0.3, 0.8)
+    target_heading: tuple[float, float] = (0.0, 0.9)
+    slip_ramp: tuple[float, float] = (0.0, 0.0)
 
 
 def sample_scenarios(key: Array, n: int, ranges: SampleRanges = SampleRanges()) -> Scenario:
@@ -189,6 +266,7 @@ def sample_scenarios(key: Array, n: int, ranges: SampleRanges = SampleRanges()) 
         phase=jnp.concatenate([uniform(two_pi, (2,)), zeros], axis=1),
         t_on=uniform(ranges.t_on),
         t_off=jnp.full((n,), math.inf),
+        ramp=jnp.zeros((n,)),
     )
     disturbance = Sinusoid(
         bias=uniform(ranges.dist_bias, (2,)),
@@ -208,6 +286,7 @@ def sample_scenarios(key: Array, n: int, ranges: SampleRanges = SampleRanges()) 
     estimate = robot._replace(
         **{name: getattr(robot, name) * factors[:, i] for i, name in enumerate(INERTIAL_FIELDS)}
     )
+    slip = slip._replace(ramp=uniform(ranges.slip_ramp))  # drawn last: the others keep their keys
     return Scenario(
         slip=slip,
         disturbance=disturbance,

@@ -9,10 +9,12 @@ import math
 import jax
 import numpy as np
 
+from wmrjax.costs import CostConfig
+from wmrjax.divergence import DivergenceLimits
+from wmrjax.gains import SHAPES as _GAIN_SHAPES
 from wmrjax.gains import Gains
 from wmrjax.scenario import Scenario, paper_scenario
 
-_GAIN_SHAPES = {"lam": (2,), "k": (2,), "h": (), "psi": (), "varsigma": (), "kappa": ()}
 _INF_ALLOWED = {"slip.t_off"}  # +inf means "never switched off"
 _NONNEGATIVE = {"robot.a", "estimate.a"}  # G may sit on the axle
 
@@ -28,10 +30,43 @@ def _concrete(leaf) -> np.ndarray | None:
     return np.asarray(leaf)
 
 
+def _is_sequence(leaf) -> bool:
+    return isinstance(leaf, list | tuple) and not hasattr(leaf, "_fields")
+
+
+def _reject_sequences(tree, what: str, fix: str) -> None:
+    """A list or tuple where an array belongs: name the field and the fix."""
+    flat, _ = jax.tree_util.tree_flatten_with_path(tree, is_leaf=_is_sequence)
+    for path, leaf in flat:
+        if _is_sequence(leaf):
+            name = ".".join(str(getattr(k, "name", k)) for k in path)
+            raise ValueError(
+                f"{what}.{name} is a {type(leaf).__name__}; fields must be arrays: "
+                + fix.format(value=leaf)
+            )
+
+
+def _batch_hint(shape, expected, batch_ndim, what) -> str:
+    if what != "scenario":
+        return ""
+    if batch_ndim == 0 and len(shape) == len(expected) + 1 and tuple(shape[1:]) == expected:
+        return (
+            f": this looks like a batch of {shape[0]} scenarios; use simulate_batch or "
+            "tracking_cost_batch, or scenario_at(batch, i) for one of them"
+        )
+    if batch_ndim == 1 and tuple(shape) == expected:
+        return (
+            ": this looks like a single scenario; use simulate or tracking_cost, or "
+            "stack_scenarios([scenario]) for a batch of one"
+        )
+    return ""
+
+
 def _check_batch_shape(name, shape, expected, batch_ndim, batch_shape, what):
     if len(shape) != batch_ndim + len(expected) or tuple(shape[batch_ndim:]) != expected:
         raise ValueError(
             f"{what}.{name} must have shape {('batch',) * batch_ndim + expected}, got {shape}"
+            + _batch_hint(shape, expected, batch_ndim, what)
         )
     if batch_shape is not None and tuple(shape[:batch_ndim]) != batch_shape:
         raise ValueError(
@@ -45,6 +80,11 @@ def check_gains(gains: Gains, batch_ndim: int = 0) -> None:
     """Every gain must have its shape, be finite and be strictly positive."""
     if not isinstance(gains, Gains):
         raise ValueError(f"gains must be a wmrjax.Gains, got {type(gains).__name__}")
+    _reject_sequences(
+        gains,
+        "gains",
+        "build them with Gains.create(lam=[2.0, 2.0], k=..., ...), which converts plain numbers",
+    )
     batch_shape = None
     for name, leaf in zip(gains._fields, gains, strict=True):
         batch_shape = _check_batch_shape(
@@ -59,6 +99,7 @@ def check_scenario(scenario: Scenario, batch_ndim: int = 0) -> None:
     """Shapes as in `paper_scenario()`, no NaN, no inf (but slip.t_off), positive robots."""
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a wmrjax.Scenario, got {type(scenario).__name__}")
+    _reject_sequences(scenario, "scenario", "write jnp.asarray({value!r})")
     reference = dict(_named_leaves(paper_scenario()))
     batch_shape = None
     for name, leaf in _named_leaves(scenario):
@@ -80,6 +121,8 @@ def check_scenario(scenario: Scenario, batch_ndim: int = 0) -> None:
             low_ok = value >= 0 if name in _NONNEGATIVE else value > 0
             if not np.all(low_ok):
                 raise ValueError(f"scenario.{name} must be positive, got {value}")
+        if name == "slip.ramp" and np.any(value < 0):
+            raise ValueError(f"scenario.slip.ramp must be >= 0 s (0: a hard step), got {value}")
 
 
 def check_timing(dt: float, t_final: float) -> int:
@@ -97,20 +140,37 @@ def check_timing(dt: float, t_final: float) -> int:
 
 
 def check_cost(cost) -> None:
-    """Cost weights must be finite and non-negative."""
+    """A `CostConfig` whose weights are finite and non-negative."""
+    if not isinstance(cost, CostConfig):
+        raise ValueError(
+            f"cost must be a wmrjax.CostConfig, got {type(cost).__name__} ({cost!r}); "
+            "dt, t_final, controller and limits are keyword-only, "
+            "e.g. tracking_cost(gains, scenario, dt=1e-3)"
+        )
     for name, leaf in zip(cost._fields, cost, strict=True):
         value = _concrete(leaf)
         if value is not None and not (np.all(np.isfinite(value)) and np.all(value >= 0)):
             raise ValueError(f"cost.{name} must be finite and >= 0, got {value}")
 
 
+def check_limits(limits) -> None:
+    """A `DivergenceLimits` whose bounds are > 0 (inf: no bound)."""
+    if not isinstance(limits, DivergenceLimits):
+        raise ValueError(f"limits must be a wmrjax.DivergenceLimits, got {type(limits).__name__}")
+    for name, leaf in zip(limits._fields, limits, strict=True):
+        value = _concrete(leaf)
+        if value is not None and not (np.all(value > 0) and not np.any(np.isnan(value))):
+            raise ValueError(f"limits.{name} must be > 0, got {value}")
+
+
 def check_call(
-    gains, scenario, controller, dt, t_final, controllers, *, cost=None, batch_ndim=0
+    gains, scenario, controller, dt, t_final, controllers, *, limits, cost=None, batch_ndim=0
 ) -> int:
     """All checks of a rollout call; returns the number of steps."""
     if controller not in controllers:
         raise ValueError(f"controller must be one of {sorted(controllers)}, got {controller!r}")
     check_gains(gains)
+    check_limits(limits)
     check_scenario(scenario, batch_ndim)
     if cost is not None:
         check_cost(cost)

@@ -1,0 +1,101 @@
+"""Comparable metrics: every number says which window of the rollout it covers."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import wmrjax as w
+
+
+@pytest.fixture(scope="module")
+def runs():
+    g, sc = w.Gains.paper(), w.paper_scenario()
+    return {c: w.simulate(g, sc, controller=c, t_final=12.0) for c in ("robust", "fl")}
+
+
+def test_costs_state_their_window_and_their_means():
+    g, sc = w.Gains.paper(), w.paper_scenario()
+    cost = w.CostConfig(error_start=1.0)
+    robust = w.tracking_cost(g, sc, cost, t_final=6.0)
+    fl = w.tracking_cost(g, sc, cost, controller="fl", t_final=6.0)
+    assert float(robust.t_end) == pytest.approx(6.0)
+    assert float(fl.t_end) == float(fl.t_diverged) < 6.0
+    for c in (robust, fl):
+        np.testing.assert_allclose(c.rms_error, np.sqrt(c.error / (c.t_end - 1.0)), rtol=1e-12)
+        np.testing.assert_allclose(c.rms_torque, np.sqrt(c.torque / c.t_end), rtol=1e-12)
+
+
+def test_rms_error_grows_as_fl_fails_while_the_integral_shrinks():
+    # the integral stops at divergence: it falls as FL diverges earlier; the mean does not
+    g, sc = w.Gains.paper(), w.paper_scenario()
+    costs = []
+    for scale in (0.57, 1.0, 2.0):
+        slip = sc.slip._replace(amp=sc.slip.amp * scale, bias=sc.slip.bias * scale)
+        costs.append(w.tracking_cost(g, sc._replace(slip=slip), controller="fl", t_final=8.0))
+    t_div = [float(c.t_diverged) for c in costs]
+    assert t_div == sorted(t_div, reverse=True)
+    assert costs[2].error < costs[0].error
+    rms = [float(c.rms_error) for c in costs]
+    assert rms == sorted(rms)
+
+
+def test_trajectory_metrics_match_numpy(runs):
+    tr = runs["robust"]
+    m = w.trajectory_metrics(tr, settle=10.0)
+    norm_e = np.linalg.norm(tr.error, axis=1)
+    np.testing.assert_allclose(m.max_error_settled, norm_e[tr.t >= 10.0].max(), rtol=1e-12)
+    np.testing.assert_allclose(m.rms_error, np.sqrt(np.mean(norm_e**2)), rtol=1e-12)
+    np.testing.assert_allclose(m.peak_torque, np.abs(tr.torque).max(), rtol=1e-12)
+    np.testing.assert_allclose(m.rms_torque, np.sqrt(np.mean(np.sum(tr.torque**2, 1))))
+    assert float(m.t_end) == pytest.approx(12.0)
+
+
+def test_trajectory_metrics_of_a_diverged_rollout_cover_its_healthy_part(runs):
+    tr = runs["fl"]
+    m = w.trajectory_metrics(tr, settle=10.0)
+    assert float(m.t_end) == float(tr.t_diverged)
+    assert np.isnan(m.max_error_settled)  # diverged before 10 s: nothing to measure
+    healthy = tr.t <= float(tr.t_diverged)
+    norm_e = np.linalg.norm(tr.error[healthy], axis=1)
+    np.testing.assert_allclose(m.rms_error, np.sqrt(np.mean(norm_e**2)), rtol=1e-12)
+
+
+def test_settle_outside_the_horizon_is_an_error(runs):
+    with pytest.raises(ValueError, match="settle"):
+        w.trajectory_metrics(runs["robust"], settle=12.0)
+
+
+def test_trajectory_metrics_batch_jit_and_grad():
+    g = w.Gains.paper()
+    batch = w.sample_scenarios(jax.random.PRNGKey(0), 3)  # as in test_rollout: compiled once
+    trs = w.simulate_batch(g, batch, t_final=1.0)
+    batched = w.trajectory_metrics(trs, settle=0.5)
+    for i in range(3):
+        single = w.trajectory_metrics(jax.tree.map(lambda x, i=i: x[i], trs), settle=0.5)
+        np.testing.assert_allclose(batched.rms_error[i], single.rms_error, rtol=1e-12)
+    jitted = jax.jit(w.trajectory_metrics, static_argnames="settle")(trs, settle=0.5)
+    np.testing.assert_allclose(jitted.peak_torque, batched.peak_torque, rtol=1e-12)
+
+    def rms(gains):
+        return w.trajectory_metrics(w.simulate(gains, w.scenario_at(batch, 0), t_final=1.0), 0.5)
+
+    grad = jax.grad(lambda gains: rms(gains).rms_error)(g)
+    assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(grad))
+
+
+def test_trajectory_records_the_tracked_point_slips_and_command(runs):
+    tr, sc = runs["robust"], w.paper_scenario()
+    c = float(sc.estimate.c)
+    heading = np.stack([np.cos(tr.pose[:, 2]), np.sin(tr.pose[:, 2])], axis=1)
+    np.testing.assert_allclose(tr.point, tr.pose[:, :2] + c * heading, rtol=1e-12)
+    # e is the target seen from P, in the body frame: |e| = |p_D - P|
+    np.testing.assert_allclose(
+        np.linalg.norm(tr.error, axis=1), np.linalg.norm(tr.target - tr.point, axis=1), atol=1e-9
+    )
+    np.testing.assert_allclose(tr.v_c, tr.wheel_speed - tr.s, rtol=1e-12)
+    k = int(np.searchsorted(tr.t, 5.0))
+    u = w.signals_at(sc, jnp.asarray(tr.t[k]))
+    np.testing.assert_allclose(tr.slip[k], u.slip_vel, rtol=1e-12)
+    np.testing.assert_allclose(tr.disturbance[k], u.disturbance, rtol=1e-12)
+    assert np.all(tr.slip[tr.t < 2.0] == 0)  # the paper's slips start at 2 s

@@ -1,0 +1,82 @@
+"""What users measure on a recorded rollout, each over a stated window.
+
+A diverged rollout is frozen at its last healthy state, so its samples after
+t_diverged repeat that state. Every metric here covers the healthy samples
+only, t ≤ t_end = min(t_final, t_diverged), and says so: compare rollouts that
+diverged at different times by their means (RMS) together with t_end, not by
+their integrals.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from wmrjax.layers import safe_sqrt
+from wmrjax.rollout import Trajectory
+
+
+class Metrics(NamedTuple):
+    """Measures of one `Trajectory` (a leading batch axis on each for a batch).
+
+    Fields:
+        t_end: s, the end of the window: t_final, or t_diverged if it diverged.
+        rms_error: m, RMS of ‖e‖ over the samples with t ≤ t_end.
+        max_error_settled: m, max ‖e‖ over the samples with settle ≤ t ≤ t_end;
+            NaN when the rollout diverged before `settle` (the window is empty).
+        rms_torque: N·m, RMS of ‖τ‖ over the samples with t ≤ t_end.
+        peak_torque: N·m, max |τ_R|, |τ_L| over the samples with t ≤ t_end.
+        diverged: bool.
+        t_diverged: s, +inf when healthy.
+    """
+
+    t_end: Array
+    rms_error: Array
+    max_error_settled: Array
+    rms_torque: Array
+    peak_torque: Array
+    diverged: Array
+    t_diverged: Array
+
+
+def _check_settle(traj: Trajectory, settle) -> None:
+    if isinstance(traj.t, jax.core.Tracer) or isinstance(settle, jax.core.Tracer):
+        return
+    t_final = float(np.asarray(traj.t)[..., -1].max())
+    if not 0 <= settle < t_final:
+        raise ValueError(
+            f"settle must be in [0, t_final) = [0, {t_final:g}) s, got {settle}: "
+            "simulate a longer horizon or measure from an earlier time"
+        )
+
+
+def trajectory_metrics(traj: Trajectory, settle: float = 10.0) -> Metrics:
+    """`Metrics` of a recorded rollout (from `simulate`, or a batch from `simulate_batch`).
+
+    settle: s, from when `max_error_settled` is taken (the paper reads its
+    figures after 10 s); it must lie inside the horizon.
+    """
+    _check_settle(traj, settle)
+    if traj.t.ndim > 1:
+        return jax.vmap(trajectory_metrics, in_axes=(0, None))(traj, settle)
+    t_end = jnp.minimum(traj.t[-1], traj.t_diverged)
+    healthy = traj.t <= t_end
+    settled = healthy & (traj.t >= settle)
+    error_sq = jnp.sum(traj.error**2, axis=-1)
+    torque_sq = jnp.sum(traj.torque**2, axis=-1)
+
+    def mean(x, mask):
+        return jnp.sum(jnp.where(mask, x, 0.0)) / jnp.maximum(jnp.sum(mask), 1)
+
+    max_settled = jnp.max(jnp.where(settled, error_sq, 0.0))
+    return Metrics(
+        t_end=t_end,
+        rms_error=safe_sqrt(mean(error_sq, healthy)),
+        max_error_settled=jnp.where(jnp.any(settled), safe_sqrt(max_settled), jnp.nan),
+        rms_torque=safe_sqrt(mean(torque_sq, healthy)),
+        peak_torque=jnp.max(jnp.where(healthy[:, None], jnp.abs(traj.torque), 0.0)),
+        diverged=traj.diverged,
+        t_diverged=traj.t_diverged,
+    )

@@ -1,0 +1,79 @@
+"""Ready-made variations of a scenario: a figure-eight target, a slip window, a heavier robot.
+
+Each takes a base scenario (default: `paper_scenario()`) and returns a new one;
+all are plain functions of numbers, so they compose, and `jax.vmap` over one
+of their arguments builds a batch:
+
+    jax.vmap(lambda m: heavier_robot(factor=m))(jnp.linspace(1.0, 2.0, 8))
+"""
+
+import jax.numpy as jnp
+
+from wmrjax.scenario import Scenario, Target, paper_scenario
+
+
+def _base(scenario: Scenario | None) -> Scenario:
+    return paper_scenario() if scenario is None else scenario
+
+
+def _array(x):
+    return jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+def figure_eight(
+    scenario: Scenario | None = None,
+    *,
+    center=(3.0, 0.0),
+    size=(2.0, 1.0),
+    period: float = 20.0,
+) -> Scenario:
+    """The target runs a figure eight: p_D = center + (A sin ωt, B sin 2ωt).
+
+    center: (2,) m, where the eight crosses itself (and the target starts);
+    size: (A, B) m, half-width along x and half-height along y; period: s, one
+    lap (ω = 2π/period). The default starts 3 m ahead of the robot at the origin.
+    """
+    omega = 2 * jnp.pi / _array(period)
+    zero = jnp.zeros(2, jnp.result_type(float))
+    target = Target(
+        p0=_array(center),
+        vel=zero,
+        amp=_array(size),
+        freq=jnp.stack([omega, 2 * omega]),
+        phase=zero,
+    )
+    return _base(scenario)._replace(target=target)
+
+
+def slip_window(
+    scenario: Scenario | None = None,
+    *,
+    t_on: float,
+    t_off: float,
+    ramp: float = 0.0,
+    scale: float = 1.0,
+) -> Scenario:
+    """The base scenario's slips, only between t_on and t_off (s), scaled by `scale`.
+
+    ramp: s, the duration of each smooth edge of the window (0: hard steps; see
+    `SlipProfile`).
+    """
+    base = _base(scenario)
+    slip = base.slip._replace(
+        bias=base.slip.bias * scale,
+        amp=base.slip.amp * scale,
+        t_on=_array(t_on),
+        t_off=_array(t_off),
+        ramp=_array(ramp),
+    )
+    return base._replace(slip=slip)
+
+
+def heavier_robot(scenario: Scenario | None = None, *, factor: float = 1.5) -> Scenario:
+    """The true robot's masses and inertias times `factor`; the controller's model unchanged.
+
+    With the default model (80 % of the nominal robot) a factor f leaves the
+    controller knowing 0.8/f of the true inertia.
+    """
+    base = _base(scenario)
+    return base._replace(robot=base.robot.scaled_inertia(factor))
