@@ -99,3 +99,20 @@ def test_trajectory_records_the_tracked_point_slips_and_command(runs):
     np.testing.assert_allclose(tr.slip[k], u.slip_vel, rtol=1e-12)
     np.testing.assert_allclose(tr.disturbance[k], u.disturbance, rtol=1e-12)
     assert np.all(tr.slip[tr.t < 2.0] == 0)  # the paper's slips start at 2 s
+
+
+def test_an_empty_window_has_no_rms_and_error_start_must_be_inside_the_horizon():
+    g, sc = w.Gains.paper(), w.paper_scenario()
+    sc = sc._replace(target=sc.target._replace(p0=jnp.zeros(2)))  # SINGULAR at t = 0
+    c = w.tracking_cost(g, sc, w.CostConfig(error_start=0.5), t_final=1.0)
+    assert np.isnan(c.rms_error) and np.isnan(c.rms_torque) and np.isfinite(c.loss)
+    with pytest.raises(ValueError, match="error_start"):
+        w.tracking_cost(g, w.paper_scenario(), w.CostConfig(error_start=2.0), t_final=1.0)
+
+
+def test_default_settle_is_inside_short_horizons():
+    tr = w.simulate(w.Gains.paper(), w.paper_scenario(), t_final=1.0)
+    m = w.trajectory_metrics(tr)
+    assert float(m.settle) == pytest.approx(0.5)
+    norm_e = np.linalg.norm(tr.error, axis=1)
+    np.testing.assert_allclose(m.max_error_settled, norm_e[tr.t >= 0.5].max(), rtol=1e-12)

@@ -131,6 +131,10 @@ def test_config_file_sets_defaults_that_flags_override(tmp_path):
     config.write_text(json.dumps({"t_final": 20.0, "batch_size": 16, "ranges": {"t_on": [1, 8]}}))
     args = optimize.parse_args(["--config", str(config), "--batch-size", "4"])
     assert args.t_final == 20.0 and args.batch_size == 4 and args.iterations == 40
+    config.write_text(json.dumps({"out": str(tmp_path / "old-run")}))
+    assert optimize.parse_args(["--config", str(config)]).out is None  # never reuse a run's dir
+    config.write_text(json.dumps({"t_final": 20.0, "batch_size": 16, "ranges": {"t_on": [1, 8]}}))
+    args = optimize.parse_args(["--config", str(config), "--batch-size", "4"])
     assert args.ranges["t_on"] == [1.0, 8.0] and args.ranges["long_amp"] == [0.5, 2.0]
 
 
@@ -159,6 +163,11 @@ def _write(path, text):
             lambda d: ["--config", _write(d / "c.json", '{"ranges": {"t_on": [4, 1]}}')],
             "low <= high",
         ),
+        (
+            lambda d: ["--config", _write(d / "c.json", '{"ranges": {"slip_ramp": [-1, 0]}}')],
+            "must start at >= 0",
+        ),
+        (lambda d: ["--config", _write(d / "c.json", '{"method": "sgd"}')], "must be one of"),
     ],
 )
 def test_bad_arguments_are_one_error_line_and_status_2(tmp_path, capsys, make_args, message):

@@ -123,3 +123,20 @@ def test_negative_ramp_is_refused():
     bad = sc._replace(slip=sc.slip._replace(ramp=jnp.asarray(-0.1)))
     with pytest.raises(ValueError, match="slip.ramp"):
         w.tracking_cost(w.Gains.paper(), bad, t_final=0.01)
+
+
+def test_limits_and_slip_window_arguments():
+    tr = w.simulate(
+        w.Gains.paper(), w.paper_scenario(), t_final=0.01, limits=w.DivergenceLimits(zeta1_min=0.0)
+    )
+    assert not tr.diverged  # 0 switches the |ζ1| check off
+    with pytest.raises(ValueError, match="limits.error_max"):
+        w.simulate(
+            w.Gains.paper(), w.paper_scenario(), t_final=0.01, limits=w.DivergenceLimits(0.0)
+        )
+    with pytest.raises(ValueError, match="t_on < t_off"):
+        w.slip_window(t_on=3.0, t_off=2.0)
+    sc = w.paper_scenario()
+    old_style = w.SlipProfile(*sc.slip[:6])  # six fields, as before the ramp: a hard step
+    assert old_style.ramp == 0.0
+    w.simulate(w.Gains.paper(), sc._replace(slip=old_style), t_final=0.01)

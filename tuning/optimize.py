@@ -42,7 +42,8 @@ options' names with "_" for "-", e.g. "t_final", "batch_size", "learning_rate"),
 "ranges": the scenario distribution, any fields of wmrjax.SampleRanges as [low, high]
 (the others keep their defaults), e.g.
   {"t_final": 20.0, "ranges": {"long_amp": [0.5, 2.5], "t_on": [1.0, 8.0]}}
-Options given on the command line override the file.
+Options given on the command line override the file; its "out", if any, is ignored
+(the output directory comes from --out only).
 """
 
 DEFAULTS = dict(
@@ -277,6 +278,9 @@ def _check_args(parser: argparse.ArgumentParser, args) -> None:
             parser.error(f"{_option(parser, name)} must be finite and {bound}, got {value}")
 
 
+_RANGE_FLOORS = {"estimate_factor": 1e-3, "slip_ramp": 0.0}  # a model needs mass; ramps are ≥ 0
+
+
 def _ranges(parser: argparse.ArgumentParser, given) -> dict:
     """The scenario ranges: SampleRanges defaults, updated from the config file's "ranges"."""
     ranges = {name: list(pair) for name, pair in SampleRanges()._asdict().items()}
@@ -292,33 +296,40 @@ def _ranges(parser: argparse.ArgumentParser, given) -> dict:
         ok = ok and all(isinstance(x, int | float) and math.isfinite(x) for x in pair)
         if not (ok and pair[0] <= pair[1]):
             parser.error(f'config "ranges.{name}" must be [low, high] with low <= high, got {pair}')
+        if name in _RANGE_FLOORS and not pair[0] >= _RANGE_FLOORS[name]:
+            parser.error(f'config "ranges.{name}" must start at >= {_RANGE_FLOORS[name]}: {pair}')
         ranges[name] = [float(x) for x in pair]
     return ranges
 
 
-def _read_config(parser: argparse.ArgumentParser, path: str) -> dict:
-    """The settings of a config file, checked against DEFAULTS (names and types)."""
+def _read_config(parser: argparse.ArgumentParser, path: str, option: str = "--config") -> dict:
+    """The settings of a config file, checked against DEFAULTS (names, types, choices).
+
+    option: the flag that named the file, for the error messages.
+    """
+    where = f"{option} {path}"
     try:
         values = json.loads(Path(path).read_text())
     except OSError as exc:
-        parser.error(f"--config {path}: {exc.strerror}")
+        parser.error(f"{where}: {exc.strerror}")
     except json.JSONDecodeError as exc:
-        parser.error(f"--config {path} is not valid JSON: {exc}")
+        parser.error(f"{where} is not valid JSON: {exc}")
     if not isinstance(values, dict):
-        parser.error(f"--config {path} must hold a JSON object, got {type(values).__name__}")
+        parser.error(f"{where} must hold a JSON object, got {type(values).__name__}")
     allowed = set(DEFAULTS) | {"out"}
     unknown = sorted(set(values) - allowed)
     if unknown:
-        parser.error(f"--config {path}: unknown keys {unknown}; valid keys: {sorted(allowed)}")
+        parser.error(f"{where}: unknown keys {unknown}; valid keys: {sorted(allowed)}")
+    choices = {a.dest: a.choices for a in parser._actions if a.choices is not None}
     for name, value in values.items():
         default = DEFAULTS.get(name)
+        if name in choices and value not in choices[name]:
+            parser.error(f"{where}: {name} must be one of {list(choices[name])}, got {value!r}")
         if default is None or value is None:
             continue
         kind = (int, float) if isinstance(default, float) else type(default)
         if not isinstance(value, kind) or isinstance(value, bool) is not isinstance(default, bool):
-            parser.error(
-                f"--config {path}: {name} must be of type {type(default).__name__}, got {value!r}"
-            )
+            parser.error(f"{where}: {name} must be of type {type(default).__name__}, got {value!r}")
     return values
 
 
@@ -330,7 +341,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser = build_parser()
     first, _ = parser.parse_known_args(argv)
     if first.config:
-        parser.set_defaults(**_read_config(parser, first.config))
+        values = _read_config(parser, first.config)
+        values.pop("out", None)  # a run's own config.json names its directory: not reused
+        parser.set_defaults(**values)
     args = parser.parse_args(argv)
     if args.resume:
         if not args.out:
@@ -338,7 +351,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         saved = Path(args.out) / "config.json"
         if not saved.is_file():
             parser.error(f"--resume: {args.out} holds no run to continue (no config.json)")
-        values = _read_config(parser, str(saved))
+        values = _read_config(parser, str(saved), "--resume")
         args = argparse.Namespace(**{**DEFAULTS, **values, "resume": True, "out": args.out})
     args.ranges = _ranges(parser, args.ranges)
     _check_args(parser, args)

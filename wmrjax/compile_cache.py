@@ -26,9 +26,11 @@ def default_cache_dir() -> Path:
 def enable_compile_cache(directory: str | os.PathLike | None = None) -> Path:
     """Store and reuse compiled programs in `directory` (default: `default_cache_dir()`).
 
-    Returns the directory. Safe to call more than once; cached entries are
-    keyed by the program, the XLA flags and the jax version, so stale ones are
-    never reused (delete the directory to reclaim the space).
+    Returns the directory. Call it before the first compilation: JAX opens the
+    cache once per process, and a later call with another directory has no
+    effect. Entries are keyed by the program, the XLA flags and the jax
+    version, so stale ones are never reused (delete the directory to reclaim
+    the space).
     """
     path = Path(directory) if directory is not None else default_cache_dir()
     path.mkdir(parents=True, exist_ok=True)

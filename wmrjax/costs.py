@@ -39,7 +39,8 @@ class Costs(NamedTuple):
     """Integrated costs of one rollout: RK4 quadratures of states of the ODE.
 
     The integrals cover the healthy part of the rollout only: from their start
-    to `t_end` = min(t_final, t_diverged). Compare rollouts that diverge at
+    to `t_end` = min(t_final, t_diverged) (to the last healthy step, within one
+    step of t_end). Compare rollouts that diverge at
     different times with the RMS fields (means over each one's own window,
     stated by t_end) or with `loss` (which charges the lost horizon).
 
@@ -48,8 +49,9 @@ class Costs(NamedTuple):
         torque: (N·m)²·s, ∫‖τ‖²dt from 0 to t_end.
         barrier: s, ∫φ dt from 0 to t_end (see `CostConfig`), by trapezoids on the steps.
         loss: m²·s, error + effort_weight·torque + divergence_penalty·(barrier + lost).
-        rms_error: m, √(error / (t_end - error_start)); 0 for an empty window.
-        rms_torque: N·m, √(torque / t_end); 0 for an empty window.
+        rms_error: m, √(error / (t_end - error_start)); NaN if the rollout
+            diverged before error_start (an empty window).
+        rms_torque: N·m, √(torque / t_end); NaN if it diverged at t = 0.
         t_end: s, the end of the window the integrals cover.
         diverged: bool.
         t_diverged: s, when the first limit was crossed (interpolated between
@@ -94,16 +96,16 @@ def integrated_costs(
     error_window = t_end - jnp.minimum(cost.error_start, t_end)
     loss = error + cost.effort_weight * torque + cost.divergence_penalty * (barrier + lost)
 
-    def mean(total, window):
-        return jnp.where(window > 0, total / jnp.where(window > 0, window, 1.0), 0.0)
+    def rms(total, window):  # NaN for an empty window: no healthy time to average over
+        return jnp.where(window > 0, safe_sqrt(total / jnp.where(window > 0, window, 1.0)), jnp.nan)
 
     return Costs(
         error=error,
         torque=torque,
         barrier=barrier,
         loss=loss,
-        rms_error=safe_sqrt(mean(error, error_window)),
-        rms_torque=safe_sqrt(mean(torque, t_end)),
+        rms_error=rms(error, error_window),
+        rms_torque=rms(torque, t_end),
         t_end=t_end,
         diverged=diverged,
         t_diverged=t_diverged,

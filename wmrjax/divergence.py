@@ -57,8 +57,8 @@ class Margins(NamedTuple):
     Fields:
         error: m², error_max² - ‖e‖².
         zeta1: m, |ζ1| - zeta1_min.
-        state: dimensionless, 1 - the largest of max|φ̇|/wheel_speed_max and
-            max(Γ̂, Ŷ)/adaptive_max.
+        state: dimensionless, 1 - the largest of max(|φ̇_R|, |φ̇_L|)/wheel_speed_max
+            and max(|Γ̂|, |Ŷ|)/adaptive_max.
     """
 
     error: Array
@@ -114,6 +114,8 @@ def crossing_fraction(before: Margins, after: Margins, reason: Array) -> Array:
     """Where in a step (0 to 1) the margin of `reason` crossed 0, by linear interpolation.
 
     before: margins of the last healthy state; after: of the first unhealthy one.
+    If several limits were crossed in the same step, `reason` is the first in
+    the order of `Reason` and its margin is the one interpolated.
     A non-finite state has no margin to interpolate: the crossing is put at the
     end of the step (1).
     """

@@ -11,7 +11,6 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import Array
 
 from wmrjax.layers import safe_sqrt
@@ -26,6 +25,7 @@ class Metrics(NamedTuple):
         rms_error: m, RMS of ‖e‖ over the samples with t ≤ t_end.
         max_error_settled: m, max ‖e‖ over the samples with settle ≤ t ≤ t_end;
             NaN when the rollout diverged before `settle` (the window is empty).
+        settle: s, the start of that window.
         rms_torque: N·m, RMS of ‖τ‖ over the samples with t ≤ t_end.
         peak_torque: N·m, max |τ_R|, |τ_L| over the samples with t ≤ t_end.
         diverged: bool.
@@ -37,28 +37,35 @@ class Metrics(NamedTuple):
     max_error_settled: Array
     rms_torque: Array
     peak_torque: Array
+    settle: Array
     diverged: Array
     t_diverged: Array
 
 
-def _check_settle(traj: Trajectory, settle) -> None:
+def _settle_time(traj: Trajectory, settle: float | None):
+    """settle, or its default (half the horizon, at most 10 s); checked when concrete."""
+    t_final = traj.t[..., -1].max()
+    if settle is None:
+        return jnp.minimum(10.0, t_final / 2)
     if isinstance(traj.t, jax.core.Tracer) or isinstance(settle, jax.core.Tracer):
-        return
-    t_final = float(np.asarray(traj.t)[..., -1].max())
+        return settle
+    t_final = float(t_final)
     if not 0 <= settle < t_final:
         raise ValueError(
             f"settle must be in [0, t_final) = [0, {t_final:g}) s, got {settle}: "
             "simulate a longer horizon or measure from an earlier time"
         )
+    return settle
 
 
-def trajectory_metrics(traj: Trajectory, settle: float = 10.0) -> Metrics:
+def trajectory_metrics(traj: Trajectory, settle: float | None = None) -> Metrics:
     """`Metrics` of a recorded rollout (from `simulate`, or a batch from `simulate_batch`).
 
-    settle: s, from when `max_error_settled` is taken (the paper reads its
-    figures after 10 s); it must lie inside the horizon.
+    settle: s, from when `max_error_settled` is taken; it must lie inside the
+    horizon. Default: 10 s (where the paper reads its figures), or half the
+    horizon if that is shorter.
     """
-    _check_settle(traj, settle)
+    settle = _settle_time(traj, settle)
     if traj.t.ndim > 1:
         return jax.vmap(trajectory_metrics, in_axes=(0, None))(traj, settle)
     t_end = jnp.minimum(traj.t[-1], traj.t_diverged)
@@ -77,6 +84,7 @@ def trajectory_metrics(traj: Trajectory, settle: float = 10.0) -> Metrics:
         max_error_settled=jnp.where(jnp.any(settled), safe_sqrt(max_settled), jnp.nan),
         rms_torque=safe_sqrt(mean(torque_sq, healthy)),
         peak_torque=jnp.max(jnp.where(healthy[:, None], jnp.abs(traj.torque), 0.0)),
+        settle=jnp.asarray(settle, traj.t.dtype),
         diverged=traj.diverged,
         t_diverged=traj.t_diverged,
     )

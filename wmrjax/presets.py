@@ -9,15 +9,11 @@ of their arguments builds a batch:
 
 import jax.numpy as jnp
 
-from wmrjax.scenario import Scenario, Target, paper_scenario
+from wmrjax.scenario import Scenario, Target, float_array, paper_scenario
 
 
 def _base(scenario: Scenario | None) -> Scenario:
     return paper_scenario() if scenario is None else scenario
-
-
-def _array(x):
-    return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
 def figure_eight(
@@ -33,12 +29,12 @@ def figure_eight(
     size: (A, B) m, half-width along x and half-height along y; period: s, one
     lap (ω = 2π/period). The default starts 3 m ahead of the robot at the origin.
     """
-    omega = 2 * jnp.pi / _array(period)
+    omega = 2 * jnp.pi / float_array(period)
     zero = jnp.zeros(2, jnp.result_type(float))
     target = Target(
-        p0=_array(center),
+        p0=float_array(center),
         vel=zero,
-        amp=_array(size),
+        amp=float_array(size),
         freq=jnp.stack([omega, 2 * omega]),
         phase=zero,
     )
@@ -56,15 +52,20 @@ def slip_window(
     """The base scenario's slips, only between t_on and t_off (s), scaled by `scale`.
 
     ramp: s, the duration of each smooth edge of the window (0: hard steps; see
-    `SlipProfile`).
+    `SlipProfile`). Plain numbers are checked: t_on < t_off and ramp ≥ 0.
     """
+    if all(isinstance(x, int | float) for x in (t_on, t_off, ramp)):
+        if not (t_on < t_off and ramp >= 0):
+            raise ValueError(
+                f"slip_window needs t_on < t_off and ramp >= 0, got {t_on}, {t_off}, {ramp}"
+            )
     base = _base(scenario)
     slip = base.slip._replace(
         bias=base.slip.bias * scale,
         amp=base.slip.amp * scale,
-        t_on=_array(t_on),
-        t_off=_array(t_off),
-        ramp=_array(ramp),
+        t_on=float_array(t_on),
+        t_off=float_array(t_off),
+        ramp=float_array(ramp),
     )
     return base._replace(slip=slip)
 

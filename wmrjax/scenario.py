@@ -24,8 +24,9 @@ class SlipProfile(NamedTuple):
     value = window(t)·(bias + amp·sin(freq·t + phase)). The window rises from 0
     to 1 over [t_on, t_on + ramp] and falls over [t_off - ramp, t_off], each
     edge a C¹ cubic (smoothstep), so the slips and the losses are differentiable
-    in t_on and t_off. ramp = 0 is a hard step: the slip velocity jumps, the
-    acceleration gets no impulse, and the derivatives in t_on, t_off are 0.
+    in t_on and t_off; a window shorter than 2·ramp never reaches 1 (the edges
+    overlap). ramp = 0 (the default) is a hard step: the slip velocity jumps,
+    the acceleration gets no impulse, and the derivatives in t_on, t_off are 0.
 
     Fields:
         bias: (3,) m/s.
@@ -43,7 +44,7 @@ class SlipProfile(NamedTuple):
     phase: Array
     t_on: Array
     t_off: Array
-    ramp: Array
+    ramp: Array = 0.0
 
 
 class Sinusoid(NamedTuple):
@@ -150,12 +151,13 @@ def target_at(target: Target, t: Array) -> tuple[Array, Array, Array]:
     return pos, vel, acc
 
 
-def _array(x) -> Array:
+def float_array(x) -> Array:
+    """x as an array of the default float dtype (float64 with x64 enabled)."""
     return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
 def _robot_arrays(robot: RobotParams) -> RobotParams:
-    return RobotParams(*(_array(v) for v in robot))
+    return RobotParams(*(float_array(v) for v in robot))
 
 
 def paper_scenario() -> Scenario:
@@ -168,28 +170,28 @@ def paper_scenario() -> Scenario:
     robot = RobotParams()
     return Scenario(
         slip=SlipProfile(
-            bias=_array([0.0, 0.0, 0.5]),
-            amp=_array([2.0, 1.5, 0.0]),
-            freq=_array([1.0, 0.5, 0.0]),
-            phase=_array([0.0, math.pi / 2, 0.0]),
-            t_on=_array(2.0),
-            t_off=_array(math.inf),
-            ramp=_array(0.0),
+            bias=float_array([0.0, 0.0, 0.5]),
+            amp=float_array([2.0, 1.5, 0.0]),
+            freq=float_array([1.0, 0.5, 0.0]),
+            phase=float_array([0.0, math.pi / 2, 0.0]),
+            t_on=float_array(2.0),
+            t_off=float_array(math.inf),
+            ramp=float_array(0.0),
         ),
         disturbance=Sinusoid(
-            bias=_array([3.0, 2.5]),
-            amp=_array([1.0, 1.0]),
-            freq=_array([0.5, 0.4]),
-            phase=_array([0.0, math.pi / 2]),
+            bias=float_array([3.0, 2.5]),
+            amp=float_array([1.0, 1.0]),
+            freq=float_array([0.5, 0.4]),
+            phase=float_array([0.0, math.pi / 2]),
         ),
         target=Target(
-            p0=_array([4.0, -0.5]),
-            vel=_array([0.5, 0.25]),
-            amp=_array([0.0, 0.0]),
-            freq=_array([0.0, 0.0]),
-            phase=_array([0.0, 0.0]),
+            p0=float_array([4.0, -0.5]),
+            vel=float_array([0.5, 0.25]),
+            amp=float_array([0.0, 0.0]),
+            freq=float_array([0.0, 0.0]),
+            phase=float_array([0.0, 0.0]),
         ),
-        pose0=_array([0.0, 0.0, 0.0]),
+        pose0=float_array([0.0, 0.0, 0.0]),
         robot=_robot_arrays(robot),
         estimate=_robot_arrays(robot.scaled_inertia(ESTIMATE_FACTOR)),
     )
@@ -249,7 +251,8 @@ def sample_scenarios(key: Array, n: int, ranges: SampleRanges = SampleRanges()) 
     """
     if n < 1:
         raise ValueError(f"n must be a positive number of scenarios, got {n}")
-    keys = iter(jax.random.split(key, 16))
+    all_keys = jax.random.split(key, 16)
+    keys = iter(all_keys[:-1])  # the last key is the ramp's: adding it changed no other draw
 
     def uniform(bounds, shape=()):
         low, high = bounds
@@ -259,6 +262,7 @@ def sample_scenarios(key: Array, n: int, ranges: SampleRanges = SampleRanges()) 
     zeros = jnp.zeros((n, 1))
     paper = paper_scenario()
     speed, heading = uniform(ranges.target_speed), uniform(ranges.target_heading)
+    low_ramp, high_ramp = ranges.slip_ramp
     slip = SlipProfile(
         bias=jnp.concatenate([jnp.zeros((n, 2)), uniform(ranges.lateral, (1,))], axis=1),
         amp=jnp.concatenate([uniform(ranges.long_amp, (2,)), zeros], axis=1),
@@ -266,7 +270,9 @@ def sample_scenarios(key: Array, n: int, ranges: SampleRanges = SampleRanges()) 
         phase=jnp.concatenate([uniform(two_pi, (2,)), zeros], axis=1),
         t_on=uniform(ranges.t_on),
         t_off=jnp.full((n,), math.inf),
-        ramp=jnp.zeros((n,)),
+        ramp=jax.random.uniform(
+            all_keys[-1], (n,), minval=ranges.slip_ramp[0], maxval=ranges.slip_ramp[1]
+        ),
     )
     disturbance = Sinusoid(
         bias=uniform(ranges.dist_bias, (2,)),
@@ -286,7 +292,6 @@ def sample_scenarios(key: Array, n: int, ranges: SampleRanges = SampleRanges()) 
     estimate = robot._replace(
         **{name: getattr(robot, name) * factors[:, i] for i, name in enumerate(INERTIAL_FIELDS)}
     )
-    slip = slip._replace(ramp=uniform(ranges.slip_ramp))  # drawn last: the others keep their keys
     return Scenario(
         slip=slip,
         disturbance=disturbance,

@@ -154,13 +154,18 @@ def check_cost(cost) -> None:
 
 
 def check_limits(limits) -> None:
-    """A `DivergenceLimits` whose bounds are > 0 (inf: no bound)."""
+    """A `DivergenceLimits` whose bounds are > 0 (inf: no bound), zeta1_min ≥ 0 (0: none)."""
     if not isinstance(limits, DivergenceLimits):
         raise ValueError(f"limits must be a wmrjax.DivergenceLimits, got {type(limits).__name__}")
     for name, leaf in zip(limits._fields, limits, strict=True):
         value = _concrete(leaf)
-        if value is not None and not (np.all(value > 0) and not np.any(np.isnan(value))):
-            raise ValueError(f"limits.{name} must be > 0, got {value}")
+        if value is None:
+            continue
+        if name == "zeta1_min":
+            if not (np.all(value >= 0) and np.all(np.isfinite(value))):
+                raise ValueError(f"limits.zeta1_min must be finite and >= 0 m, got {value}")
+        elif not np.all(value > 0):
+            raise ValueError(f"limits.{name} must be > 0 (inf: no bound), got {value}")
 
 
 def check_call(
@@ -172,6 +177,13 @@ def check_call(
     check_gains(gains)
     check_limits(limits)
     check_scenario(scenario, batch_ndim)
+    n_steps = check_timing(dt, t_final)
     if cost is not None:
         check_cost(cost)
-    return check_timing(dt, t_final)
+        error_start = _concrete(cost.error_start)
+        if error_start is not None and np.any(error_start >= t_final):
+            raise ValueError(
+                f"cost.error_start = {error_start} s must be before t_final = {t_final} s: "
+                "no tracking error would be counted"
+            )
+    return n_steps
