@@ -102,19 +102,10 @@ class LoopState(NamedTuple):
     cost_torque: Array
 
 
-class _Sample(NamedTuple):
-    pose: Array
-    point: Array
-    target: Array
-    error: Array
-    s: Array
-    v_c: Array
-    wheel_speed: Array
-    torque: Array
-    gamma_hat: Array
-    y_hat: Array
-    slip: Array
-    disturbance: Array
+_PER_ROLLOUT = ("t", "diverged", "t_diverged", "reason")  # the fields not recorded per step
+_Sample = NamedTuple(  # what a step records: the per-sample fields of Trajectory
+    "_Sample", [(name, Array) for name in Trajectory._fields if name not in _PER_ROLLOUT]
+)
 
 
 class _Carry(NamedTuple):
