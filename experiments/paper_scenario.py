@@ -30,11 +30,16 @@ def main(argv=None) -> dict:
     parser.add_argument("--dt", type=float, default=1e-3, help="s (default: %(default)s)")
     parser.add_argument("--t-final", type=float, default=20.0, help="s (default: %(default)s)")
     parser.add_argument(
-        "--settle", type=float, default=10.0, help="s; max ‖e‖ from here (default: %(default)s)"
+        "--settle",
+        type=float,
+        default=None,
+        help="s; max ‖e‖ from here (default: 10, or half of --t-final if that is shorter)",
     )
     parser.add_argument("--repeats", type=int, default=5, help="timed runs (default: %(default)s)")
     add_compile_cache_flag(parser)
     args = parser.parse_args(argv)
+    if args.settle is None:
+        args.settle = min(10.0, args.t_final / 2)
     if not 0 <= args.settle < args.t_final:
         parser.error(f"--settle must be in [0, --t-final) = [0, {args.t_final:g}) s")
     configure_cpu(strict=False)
