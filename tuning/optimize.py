@@ -333,12 +333,12 @@ def _read_config(parser: argparse.ArgumentParser, path: str, option: str = "--co
     return values
 
 
-def parse_args(argv=None) -> argparse.Namespace:
+def parse_args(argv=None, parser: argparse.ArgumentParser | None = None) -> argparse.Namespace:
     """Defaults < --config file < command line; or, with --resume, the run's config.json.
 
     Every problem ends in `parser.error`: one "error:" line and exit status 2.
     """
-    parser = build_parser()
+    parser = parser or build_parser()
     first, _ = parser.parse_known_args(argv)
     if first.config:
         values = _read_config(parser, first.config)
@@ -355,7 +355,6 @@ def parse_args(argv=None) -> argparse.Namespace:
         args = argparse.Namespace(**{**DEFAULTS, **values, "resume": True, "out": args.out})
     args.ranges = _ranges(parser, args.ranges)
     _check_args(parser, args)
-    args.parser = parser
     return args
 
 
@@ -386,9 +385,8 @@ def _initial_gains(parser: argparse.ArgumentParser, path: str | None):
 
 
 def main(argv=None) -> dict:
-    args = parse_args(argv)
-    parser = args.parser
-    del args.parser
+    parser = build_parser()
+    args = parse_args(argv, parser)
     out = _out_dir(args)
     configure_cpu(strict=False)  # every core a device, whole loops as one kernel; before any array
     jax.config.update("jax_enable_x64", not args.float32)

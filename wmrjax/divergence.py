@@ -66,26 +66,6 @@ class Margins(NamedTuple):
     state: Array
 
 
-def margins(
-    signals: Signals,
-    pose: Array,
-    wheel_speed: Array,
-    adaptive,
-    model: RobotParams,
-    limits: DivergenceLimits,
-) -> Margins:
-    """The `Margins` of a closed-loop state; signals: the time-only inputs at its time."""
-    zeta, _ = target_in_body(signals.target, pose, heading(pose[2], signals.t))
-    error = tracking_error(zeta, model)
-    speed = jnp.max(jnp.abs(wheel_speed)) / limits.wheel_speed_max
-    gains = jnp.max(jnp.abs(jnp.stack(jax.tree.leaves(adaptive)))) / limits.adaptive_max
-    return Margins(
-        error=limits.error_max**2 - jnp.sum(error**2),
-        zeta1=jnp.abs(zeta[0]) - limits.zeta1_min,
-        state=1.0 - jnp.maximum(speed, gains),
-    )
-
-
 def health(
     signals: Signals,
     pose: Array,
@@ -98,13 +78,21 @@ def health(
 
     signals: the time-only inputs at the state's time; model: the controller's robot model.
     """
-    m = margins(signals, pose, wheel_speed, adaptive, model, limits)
+    zeta, _ = target_in_body(signals.target, pose, heading(pose[2], signals.t))
+    error = tracking_error(zeta, model)
+    speed = jnp.max(jnp.abs(wheel_speed)) / limits.wheel_speed_max
+    gains = jnp.max(jnp.abs(jnp.stack(jax.tree.leaves(adaptive)))) / limits.adaptive_max
+    m = Margins(
+        error=limits.error_max**2 - jnp.sum(error**2),
+        zeta1=jnp.abs(zeta[0]) - limits.zeta1_min,
+        state=1.0 - jnp.maximum(speed, gains),
+    )
     leaves = [pose, wheel_speed, *jax.tree.leaves(adaptive)]
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+    codes = [Reason.NONFINITE, Reason.ERROR_BOUND, Reason.SINGULAR, Reason.STATE_BOUND]
     reason = jnp.select(
         [~finite, m.error < 0, m.zeta1 < 0, m.state < 0],
-        [int(Reason.NONFINITE), int(Reason.ERROR_BOUND), int(Reason.SINGULAR)]
-        + [int(Reason.STATE_BOUND)],
+        [int(code) for code in codes],
         default=int(Reason.NONE),
     ).astype(jnp.int32)
     return reason, m
