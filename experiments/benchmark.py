@@ -95,7 +95,7 @@ def _step_flops(w, jax, jnp, gains, scenario, dt) -> float:
 
     step = rk4(closed_loop(CONTROLLERS["robust"], w.plant_rates), dt)
     zero = jnp.zeros(())
-    y0 = LoopState(scenario.pose0, jnp.zeros(2), w.AdaptiveGains.zeros(), zero, zero)
+    y0 = LoopState(scenario.pose0, jnp.zeros(2), w.AdaptiveGains.zeros(), zero, zero, zero)
 
     def one_step(y, t):
         nodes = tuple(signals_at(scenario, t + c * dt) for c in (0.0, 0.5, 1.0))

@@ -116,3 +116,34 @@ def test_default_settle_is_inside_short_horizons():
     assert float(m.settle) == pytest.approx(0.5)
     norm_e = np.linalg.norm(tr.error, axis=1)
     np.testing.assert_allclose(m.max_error_settled, norm_e[tr.t >= 0.5].max(), rtol=1e-12)
+
+
+def test_costs_split_the_error_and_take_the_maxima_of_the_recorded_samples(runs):
+    tr = runs["robust"]
+    cost = w.CostConfig(error_start=3.0, settle=10.0)
+    c = w.tracking_cost(w.Gains.paper(), w.paper_scenario(), cost, t_final=12.0)
+    whole = w.tracking_cost(w.Gains.paper(), w.paper_scenario(), t_final=12.0)
+    np.testing.assert_allclose(c.error + c.transient_error, whole.error, rtol=1e-12)
+    error_sq = np.sum(tr.error**2, axis=1)
+    before = tr.t <= 3.0
+    trapezoid = np.sum(np.diff(tr.t[before]) * (error_sq[before][1:] + error_sq[before][:-1]) / 2)
+    np.testing.assert_allclose(c.transient_error, trapezoid, rtol=1e-4)  # RK4 against trapezoids
+    steps = slice(0, -1)  # the samples at the start of each step: all but the last
+    np.testing.assert_allclose(c.peak_torque, np.abs(tr.torque[steps]).max(), rtol=1e-12)
+    norm_e = np.linalg.norm(tr.error[steps], axis=1)
+    np.testing.assert_allclose(c.max_error_settled, norm_e[tr.t[steps] >= 10.0].max(), rtol=1e-12)
+    assert np.isnan(
+        w.tracking_cost(w.Gains.paper(), w.paper_scenario(), t_final=8.0).max_error_settled
+    )
+
+
+def test_the_maxima_of_a_diverged_rollout_stop_at_its_divergence(runs):
+    tr = runs["fl"]
+    cost = w.CostConfig(settle=1.0)
+    c = w.tracking_cost(w.Gains.paper(), w.paper_scenario(), cost, controller="fl", t_final=12.0)
+    healthy = tr.t < float(tr.t_diverged)
+    np.testing.assert_allclose(c.peak_torque, np.abs(tr.torque[healthy]).max(), rtol=1e-12)
+    settled = healthy & (tr.t >= 1.0)
+    np.testing.assert_allclose(
+        c.max_error_settled, np.linalg.norm(tr.error[settled], axis=1).max(), rtol=1e-12
+    )

@@ -35,14 +35,14 @@ def test_rk4_rollout_matches_dop853():
     args = (gains, sc, w.CostConfig())
 
     def unpack(y):
-        return LoopState(y[0:3], y[3:5], AdaptiveGains(y[5], y[6]), y[7], y[8])
+        return LoopState(y[0:3], y[3:5], AdaptiveGains(y[5], y[6]), y[7], y[8], y[9])
 
     @jax.jit
     def rhs(t, y):
         dy, _ = f(signals_at(sc, t), unpack(y), args)
         return jnp.concatenate([jnp.ravel(x) for x in jax.tree.leaves(dy)])
 
-    y0 = np.zeros(9)
+    y0 = np.zeros(10)
     y0[:3] = np.asarray(sc.pose0)
     sol = solve_ivp(
         lambda t, y: np.asarray(rhs(t, jnp.asarray(y))),

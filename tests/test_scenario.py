@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from wmrjax import SampleRanges, paper_scenario, sample_scenarios, scenario_at, stack_scenarios
+from wmrjax.robot import INERTIAL_FIELDS
 from wmrjax.scenario import sinusoid_at, slip_at, target_at
 
 
@@ -39,20 +40,47 @@ def test_slip_and_target_derivatives_are_exact():
     np.testing.assert_allclose(acc_d, jax.jacfwd(lambda s: target_at(sc.target, s)[1])(t))
 
 
+def _drawn(batch) -> dict:
+    """Each SampleRanges field's values in a batch, as the sampler drew them."""
+    inertial = [getattr(batch.estimate, f) / getattr(batch.robot, f) for f in INERTIAL_FIELDS]
+    return {
+        "long_amp": batch.slip.amp[:, :2],
+        "long_freq": batch.slip.freq[:, :2],
+        "lateral": batch.slip.bias[:, 2],
+        "t_on": batch.slip.t_on,
+        "slip_duration": batch.slip.t_off - batch.slip.t_on,
+        "slip_ramp": batch.slip.ramp,
+        "dist_bias": batch.disturbance.bias,
+        "dist_amp": batch.disturbance.amp,
+        "dist_freq": batch.disturbance.freq,
+        "estimate_factor": np.stack(inertial, axis=1),
+        "target_speed": np.linalg.norm(batch.target.vel, axis=1),
+        "target_heading": np.arctan2(batch.target.vel[:, 1], batch.target.vel[:, 0]),
+        "target_curve_amp": batch.target.amp,
+        "target_curve_freq": batch.target.freq,
+        "heading0": batch.pose0[:, 2],
+    }
+
+
 def test_sample_scenarios_shapes_ranges_and_determinism():
-    n = 64
+    n = 256
     ranges = SampleRanges()
     batch = sample_scenarios(jax.random.PRNGKey(3), n)
     reference = paper_scenario()
     for leaf, ref in zip(jax.tree.leaves(batch), jax.tree.leaves(reference), strict=True):
         assert leaf.shape == (n, *ref.shape)
-    amp = np.asarray(batch.slip.amp[:, :2])
-    assert amp.min() >= ranges.long_amp[0] and amp.max() <= ranges.long_amp[1]
-    speed = np.linalg.norm(np.asarray(batch.target.vel), axis=1)
-    assert speed.min() >= ranges.target_speed[0] - 1e-12
-    assert speed.max() <= ranges.target_speed[1] + 1e-12
-    ratio = np.asarray(batch.estimate.m_g / batch.robot.m_g)
-    assert ratio.min() >= 0.6 and ratio.max() <= 1.0 and ratio.std() > 0.05
+    drawn = _drawn(batch)
+    assert set(drawn) == set(SampleRanges._fields)
+    for name, (low, high) in ranges._asdict().items():
+        values = np.asarray(drawn[name])
+        assert values.min() >= low - 1e-9 and values.max() <= high + 1e-9, name
+        # uniform: the batch covers most of the range
+        assert values.min() < low + 0.1 * (high - low) and values.max() > high - 0.1 * (
+            high - low
+        ), name
+    # the defaults cover what users test: 1.5x the paper's slips, windows that stop in 20 s
+    assert ranges.long_amp[1] >= 1.5 * 2.0 and ranges.lateral[1] >= 1.5 * 0.5
+    assert 0.3 < np.mean(np.asarray(batch.slip.t_off) < 20.0) < 0.7
     again = sample_scenarios(jax.random.PRNGKey(3), n)
     for a, b in zip(jax.tree.leaves(batch), jax.tree.leaves(again), strict=True):
         np.testing.assert_array_equal(a, b)
@@ -114,11 +142,11 @@ def test_ramp_makes_the_loss_differentiable_in_the_slip_times():
     assert min(abs(g) for g in grad) > 0
 
 
-def test_sample_scenarios_keeps_its_draws_and_samples_the_ramp():
+def test_narrowing_one_range_changes_no_other_draw():
     key = jax.random.PRNGKey(3)
-    plain = sample_scenarios(key, 4)
-    ramped = sample_scenarios(key, 4, SampleRanges(slip_ramp=(0.2, 0.4)))
-    np.testing.assert_array_equal(plain.slip.ramp, 0.0)
-    assert np.all((ramped.slip.ramp >= 0.2) & (ramped.slip.ramp <= 0.4))
-    np.testing.assert_array_equal(plain.slip.amp, ramped.slip.amp)
-    np.testing.assert_array_equal(plain.estimate.m_g, ramped.estimate.m_g)
+    plain = _drawn(sample_scenarios(key, 4))
+    for name in SampleRanges._fields:
+        narrowed = _drawn(sample_scenarios(key, 4, SampleRanges(**{name: (0.25, 0.25)})))
+        np.testing.assert_allclose(narrowed[name], 0.25, rtol=1e-12)
+        for other in set(SampleRanges._fields) - {name}:  # derived values: rounding only
+            np.testing.assert_allclose(plain[other], narrowed[other], rtol=1e-12, err_msg=other)

@@ -11,16 +11,19 @@ import numpy as np
 import pytest
 
 from tuning import optimize
+from tuning.evaluation import METRICS, named_scenarios
 from tuning.gradient import loss_and_grad
-from tuning.objective import Horizon
+from tuning.objective import Batch, Floors, Horizon, Objective, Weights, batch_costs
 from tuning.params import to_vector
 from wmrjax import CostConfig, Gains, sample_scenarios
 
 TINY = [
     "--batch-size",
     "2",
+    "--pool-size",
+    "4",
     "--heldout-size",
-    "2",
+    "1",
     "--t-final",
     "2.5",
     "--error-start",
@@ -45,9 +48,9 @@ def test_help_exits_zero():
         timeout=120,
     )
     assert proc.returncode == 0
-    for option in ("--method", "--effort-weight", "--grad-mode", "--resume", "--out", "--config"):
+    for option in ("--method", "--weight-tracking", "--grad-mode", "--resume", "--out", "--config"):
         assert option in proc.stdout
-    for output in ("config.json", "result.json", "history.csv", "gains.json", "loss_curves.png"):
+    for output in ("config.json", "result.json", "history.csv", "gains.json", "metric_changes"):
         assert output in proc.stdout  # the files a run writes are listed
 
 
@@ -62,12 +65,30 @@ def test_tiny_gradient_run_lowers_loss_and_writes_everything(tmp_path):
         "gains.json",
         "loss_curves.png",
         "paper_tracking_gradient.png",
+        "metric_changes_gradient.png",
     ):
         assert (out / name).stat().st_size > 0, name
     saved = json.loads((out / "result.json").read_text())
     run = saved["methods"]["gradient"]
     assert saved["x64"] is True and saved["seed"] == 0
-    assert run["train_loss_after"] < saved["train_loss_before"]
+    assert run["train_loss_after"] < run["train_loss_before"]
+    names = [*named_scenarios(), "sampled_0"]
+    assert saved["heldout_scenarios"] == names
+    for report in (run["report"], run["report_dt4"]):  # every metric, before and after
+        assert set(report["average"]) == set(METRICS)
+        assert list(report["per_scenario"]) == names
+        for row in report["per_scenario"].values():
+            assert set(row) == {*METRICS, "diverged"}
+            assert all(
+                np.isfinite(row[m]["before"]) and np.isfinite(row[m]["after"]) for m in METRICS
+            )
+        for m, v in report["average"].items():
+            mean = np.mean([row[m]["after"] for row in report["per_scenario"].values()])
+            assert v["after"] == pytest.approx(mean) and v["change"] == pytest.approx(
+                v["after"] / v["before"] - 1
+            )
+    assert set(run["dt_check"]["relative_change"]) == set(METRICS)
+    assert saved["objective"]["weights"] == Weights(**saved["objective"]["weights"])._asdict()
     assert run["rollouts"] == 8
     assert Gains.load(out / "gains.json").to_dict() == run["final_gains"]
     rows = _history(out)
@@ -109,7 +130,7 @@ def test_cmaes_smoke_with_a_config_file(tmp_path):
     )
     run = result["methods"]["cmaes"]
     assert run["rollouts"] == 2 * 4 * 2
-    assert np.isfinite(run["heldout_after"]["heldout_loss"])
+    assert np.isfinite(run["heldout_loss_after"])
     saved = json.loads((tmp_path / "cma" / "config.json").read_text())
     assert saved["t_final"] == 2.5  # the command line overrides the file
     assert saved["ranges"]["long_amp"] == [0.1, 0.2] and saved["ranges"]["t_on"] == [1.0, 4.0]
@@ -117,10 +138,12 @@ def test_cmaes_smoke_with_a_config_file(tmp_path):
 
 def test_forward_and_reverse_gradients_agree():
     scenarios = sample_scenarios(jax.random.PRNGKey(5), 2)
-    theta = to_vector(Gains.paper())
-    horizon, cost = Horizon(1e-3, 2.5), CostConfig(error_start=1.0)
-    (v_rev, _), g_rev = jax.jit(loss_and_grad(cost, horizon, "rev"))(theta, scenarios)
-    (v_fwd, _), g_fwd = jax.jit(loss_and_grad(cost, horizon, "fwd"))(theta, scenarios)
+    theta = to_vector(Gains.paper()) + 0.1  # away from the reference: every term moves
+    horizon, cost = Horizon(1e-3, 2.5), CostConfig(error_start=1.0, settle=1.5)
+    objective = Objective(cost, horizon, Weights(), Floors())
+    batch = Batch(scenarios, batch_costs(Gains.paper(), scenarios, cost, horizon))
+    (v_rev, _), g_rev = jax.jit(loss_and_grad(objective, "rev"))(theta, batch)
+    (v_fwd, _), g_fwd = jax.jit(loss_and_grad(objective, "fwd"))(theta, batch)
     np.testing.assert_allclose(v_fwd, v_rev, rtol=1e-12)
     np.testing.assert_allclose(g_fwd, g_rev, rtol=1e-8, atol=1e-12)
     assert np.all(np.isfinite(g_rev)) and np.abs(g_rev).max() > 0
@@ -135,7 +158,7 @@ def test_config_file_sets_defaults_that_flags_override(tmp_path):
     assert optimize.parse_args(["--config", str(config)]).out is None  # never reuse a run's dir
     config.write_text(json.dumps({"t_final": 20.0, "batch_size": 16, "ranges": {"t_on": [1, 8]}}))
     args = optimize.parse_args(["--config", str(config), "--batch-size", "4"])
-    assert args.ranges["t_on"] == [1.0, 8.0] and args.ranges["long_amp"] == [0.5, 2.0]
+    assert args.ranges["t_on"] == [1.0, 8.0] and args.ranges["long_amp"] == [0.5, 3.0]
 
 
 def _write(path, text):
@@ -150,7 +173,10 @@ def _write(path, text):
         (lambda d: ["--init-gains", _write(d / "g.json", '{"lam": [2')], "not valid JSON"),
         (lambda d: ["--resume", "--out", str(d)], "holds no run"),
         (lambda d: ["--out", _write(d / "file", "") + "/sub"], "cannot create"),
-        (lambda d: ["--effort-weight", "nan"], "--effort-weight must be finite"),
+        (lambda d: ["--weight-tracking", "nan"], "--weight-tracking must be finite"),
+        (lambda d: ["--weight-worst", "2"], "--weight-worst must be in"),
+        (lambda d: ["--settle", "30"], "--settle 30.0 must be in"),
+        (lambda d: ["--batch-size", "9", "--pool-size", "8"], "larger than --pool-size"),
         (lambda d: ["--lr", "inf"], "--lr must be finite"),
         (lambda d: ["--iterations", "0"], "--iterations must be"),
         (lambda d: ["--resume"], "--resume needs --out"),
@@ -179,3 +205,19 @@ def test_bad_arguments_are_one_error_line_and_status_2(tmp_path, capsys, make_ar
     last = err.strip().splitlines()[-1]
     assert last.startswith("python -m tuning.optimize: error:")
     assert re.search(message, last), last
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 7 is open: every average improves except RMS torque (+1.0 % here, +0.9 % "
+    "in the default run); strict, so the test fails once a change meets the target",
+)
+def test_a_small_run_improves_every_heldout_metric(tmp_path):
+    args = ["--t-final", "6", "--error-start", "2", "--settle", "4", "--pool-size", "16"]
+    args += ["--heldout-size", "4", "--iterations", "12", "--eval-every", "12", "--no-plots"]
+    result = optimize.main([*args, "--no-compile-cache", "--out", str(tmp_path)])
+    report = result["methods"]["gradient"]["report_dt4"]
+    changes = {m: v["change"] for m, v in report["average"].items()}
+    assert all(change < 0 for change in changes.values()), changes
+    assert report["diverged"]["after"] == 0

@@ -5,15 +5,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tuning.objective import Horizon, batch_loss
+from tuning.objective import Objective, batch_loss
 from tuning.params import Bounds
 from tuning.tuner import Method, StepInfo
-from wmrjax import CostConfig
 
 
 def cmaes_method(
-    cost: CostConfig,
-    horizon: Horizon,
+    objective: Objective,
     *,
     sigma0: float,
     popsize: int | None,
@@ -23,9 +21,12 @@ def cmaes_method(
     """CMA-ES as a `Method`: each population is scored in one call vmapped over gains."""
 
     @jax.jit
-    def population_loss(thetas, scenarios):
-        losses = jax.vmap(lambda th: batch_loss(th, scenarios, cost, horizon))(thetas)
-        return losses[0], jnp.sum(losses[1].diverged, axis=1)
+    def population_loss(thetas, batch):
+        def loss(theta):
+            return batch_loss(theta, batch.scenarios, batch.reference, objective)
+
+        losses, (_, costs) = jax.vmap(loss)(thetas)
+        return losses, jnp.sum(costs.diverged, axis=1)
 
     def init(theta0):
         options = {"seed": seed + 1, "verbose": -9}  # cma treats seed 0 as "random"
@@ -36,9 +37,9 @@ def cmaes_method(
             options["bounds"] = [list(low), list(high)]
         return cma.CMAEvolutionStrategy(np.asarray(theta0, dtype=float), sigma0, options)
 
-    def step(es, scenarios):
+    def step(es, batch):
         candidates = np.asarray(es.ask())
-        losses, n_div = population_loss(jnp.asarray(candidates), scenarios)
+        losses, n_div = population_loss(jnp.asarray(candidates), batch)
         losses = np.asarray(losses)
         # a non-finite loss (should not happen: divergence is penalised) ranks last
         finite = np.where(np.isfinite(losses), losses, np.inf)
@@ -48,7 +49,7 @@ def cmaes_method(
             grad_norm=float("nan"),
             skipped=0,
             diverged=int(n_div[np.argmin(finite)]),
-            rollouts=len(candidates) * int(jax.tree.leaves(scenarios)[0].shape[0]),
+            rollouts=len(candidates) * int(jax.tree.leaves(batch.scenarios)[0].shape[0]),
         )
         return es, info
 

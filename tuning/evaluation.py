@@ -1,4 +1,4 @@
-"""Held-out evaluation: a fixed batch plus the paper's scenario, for either controller."""
+"""Held-out evaluation: what users measure, per scenario, for the initial and tuned gains."""
 
 import functools
 
@@ -6,24 +6,80 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tuning.objective import Horizon, batch_costs
+from tuning.objective import (
+    Objective,
+    batch_costs,
+    batch_objective,
+    normalised_terms,
+    scenario_scores,
+)
 from tuning.params import to_gains
 from wmrjax import (
-    CostConfig,
+    Costs,
     Gains,
     SampleRanges,
     Scenario,
+    figure_eight,
+    heavier_robot,
     paper_scenario,
     sample_scenarios,
     simulate,
-    trajectory_metrics,
+    slip_window,
+    stack_scenarios,
+)
+
+# what users measure, each a field of the report; see `user_metrics` for the windows
+METRICS = (
+    "whole_error",
+    "transient_error",
+    "tracking_error",
+    "max_error_settled",
+    "rms_torque",
+    "peak_torque",
 )
 
 
-def heldout_batch(seed: int, n: int, ranges: SampleRanges = SampleRanges()) -> Scenario:
-    """n scenarios drawn from `ranges` (seed) with `paper_scenario()` appended last."""
-    sampled = sample_scenarios(jax.random.PRNGKey(seed), n, ranges)
-    return jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), sampled, paper_scenario())
+def _scaled_slips(scenario: Scenario, *, amp=1.0, lateral=1.0, freq=1.0) -> Scenario:
+    slip = scenario.slip
+    return scenario._replace(
+        slip=slip._replace(amp=slip.amp * amp, bias=slip.bias * lateral, freq=slip.freq * freq)
+    )
+
+
+def named_scenarios() -> dict[str, Scenario]:
+    """Scenarios a user tries, by name; those marked * lie outside `SampleRanges()`.
+
+    paper: Section 4. slip_6_12s_x1.2: its slips only from 6 s to 12 s, 1.2× as
+    large. figure_eight*: the target runs `presets.figure_eight` (2 m × 1 m, 20 s
+    a lap). lateral_x2_fast*: η̇ = 1 m/s (2×) and longitudinal slips 1.5× as
+    fast. no_slip: the paper's without slips (disturbance and model error kept).
+    slip_x1.8*: all slips 1.8×. heavier_x1.5: the true robot 1.5× as heavy
+    (the controller's model is then 53 % of it). heading_0.8*: the robot starts
+    turned 0.8 rad away.
+    """
+    paper = paper_scenario()
+    return {
+        "paper": paper,
+        "slip_6_12s_x1.2": slip_window(paper, t_on=6.0, t_off=12.0, scale=1.2),
+        "figure_eight*": figure_eight(paper),
+        "lateral_x2_fast*": _scaled_slips(paper, lateral=2.0, freq=1.5),
+        "no_slip": _scaled_slips(paper, amp=0.0, lateral=0.0),
+        "slip_x1.8*": _scaled_slips(paper, amp=1.8, lateral=1.8),
+        "heavier_x1.5": heavier_robot(paper, factor=1.5),
+        "heading_0.8*": paper._replace(pose0=paper.pose0.at[2].set(0.8)),
+    }
+
+
+def heldout_set(seed: int, n: int, ranges: SampleRanges) -> tuple[list[str], Scenario]:
+    """(names, batch): the `named_scenarios` followed by n drawn from `ranges` with `seed`."""
+    named = named_scenarios()
+    batch = stack_scenarios(list(named.values()))
+    names = list(named)
+    if n:
+        sampled = sample_scenarios(jax.random.PRNGKey(seed), n, ranges)
+        batch = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), batch, sampled)
+        names += [f"sampled_{i}" for i in range(n)]
+    return names, batch
 
 
 @functools.partial(jax.jit, static_argnames=("horizon", "controller"))
@@ -31,47 +87,83 @@ def _costs(gains, scenarios, cost, horizon, controller):
     return batch_costs(gains, scenarios, cost, horizon, controller)
 
 
-def _mean_of_defined(values: np.ndarray) -> float:
-    """Mean over the scenarios whose value is defined (an RMS over an empty window is NaN)."""
+def heldout_costs(
+    gains: Gains, scenarios: Scenario, objective: Objective, horizon=None, controller="robust"
+) -> Costs:
+    """Per-scenario `Costs` of a batch as NumPy arrays; horizon: default the objective's."""
+    horizon = objective.horizon if horizon is None else horizon
+    return jax.tree.map(np.asarray, _costs(gains, scenarios, objective.cost, horizon, controller))
+
+
+def user_metrics(costs: Costs) -> dict[str, np.ndarray]:
+    """Per-scenario user-facing metrics from `Costs`, each over the rollout's healthy window.
+
+    whole_error: m²·s, ∫‖e‖²dt over the whole run; transient_error: before
+    CostConfig.error_start; tracking_error: from it on (tracking under slip);
+    max_error_settled: m, max ‖e‖ from CostConfig.settle on; rms_torque and
+    peak_torque: N·m; diverged: bool.
+    """
+    return {
+        "whole_error": costs.error + costs.transient_error,
+        "transient_error": costs.transient_error,
+        "tracking_error": costs.error,
+        "max_error_settled": costs.max_error_settled,
+        "rms_torque": costs.rms_torque,
+        "peak_torque": costs.peak_torque,
+        "diverged": costs.diverged,
+    }
+
+
+def heldout_loss(costs: Costs, reference: Costs, objective: Objective) -> float:
+    """The tuning objective on a held-out batch, against its reference costs."""
+    terms = normalised_terms(costs, reference, objective.horizon.t_final, objective.floors)
+    return float(batch_objective(scenario_scores(terms, objective.weights), objective.weights))
+
+
+def evaluate(gains: Gains, heldout: Scenario, reference: Costs, objective: Objective) -> dict:
+    """Held-out loss, the mean of each metric (over the scenarios where it is defined),
+    the number diverged, and the per-scenario metrics (lists)."""
+    costs = heldout_costs(gains, heldout, objective)
+    metrics = user_metrics(costs)
+    row = {"heldout_loss": heldout_loss(costs, reference, objective)}
+    row.update({f"heldout_{name}": mean_of_defined(metrics[name]) for name in METRICS})
+    row["heldout_diverged"] = int(metrics["diverged"].sum())
+    row["per_scenario"] = {name: [float(x) for x in value] for name, value in metrics.items()}
+    return row
+
+
+def evaluate_theta(theta, heldout, reference, objective) -> dict:
+    """`evaluate` at log-parameters theta."""
+    return evaluate(to_gains(theta), heldout, reference, objective)
+
+
+def mean_of_defined(values: np.ndarray) -> float:
+    """Mean over the scenarios whose value is defined (a metric of an empty window is NaN)."""
     defined = values[np.isfinite(values)]
     return float(defined.mean()) if defined.size else float("nan")
 
 
-def evaluate(
-    gains: Gains, heldout: Scenario, cost: CostConfig, horizon: Horizon, controller: str = "robust"
-) -> dict:
-    """Losses on the held-out batch (all but the last entry) and the paper scenario (last).
-
-    Errors and torques are RMS values over each rollout's healthy window (its
-    whole horizon unless it diverged), averaged over the rollouts where that
-    window is not empty; the loss charges the horizon lost.
-    """
-    costs = jax.tree.map(np.asarray, _costs(gains, heldout, cost, horizon, controller))
-    return {
-        "heldout_loss": float(costs.loss[:-1].mean()),
-        "heldout_error": float(costs.error[:-1].mean()),
-        "heldout_rms_error": _mean_of_defined(costs.rms_error[:-1]),
-        "heldout_rms_torque": _mean_of_defined(costs.rms_torque[:-1]),
-        "heldout_diverged": int(costs.diverged[:-1].sum()),
-        "paper_loss": float(costs.loss[-1]),
-        "paper_error": float(costs.error[-1]),
-        "paper_rms_error": float(costs.rms_error[-1]),
-        "paper_rms_torque": float(costs.rms_torque[-1]),
-        "paper_diverged": bool(costs.diverged[-1]),
-        "per_scenario_loss": [float(x) for x in costs.loss[:-1]],
-        "per_scenario_diverged": [bool(x) for x in costs.diverged[:-1]],
-    }
+def compare(names: list[str], before: dict, after: dict) -> dict:
+    """Every metric before and after, per scenario and on average (over the scenarios
+    where both are defined), with the relative change of the average."""
+    per_scenario = {}
+    for i, name in enumerate(names):
+        row = {m: {"before": float(before[m][i]), "after": float(after[m][i])} for m in METRICS}
+        row["diverged"] = {
+            "before": bool(before["diverged"][i]),
+            "after": bool(after["diverged"][i]),
+        }
+        per_scenario[name] = row
+    average = {}
+    for m in METRICS:
+        b, a = np.asarray(before[m]), np.asarray(after[m])
+        both = np.isfinite(b) & np.isfinite(a)
+        mean_b, mean_a = float(b[both].mean()), float(a[both].mean())
+        average[m] = {"before": mean_b, "after": mean_a, "change": mean_a / mean_b - 1}
+    diverged = {k: int(np.sum(v["diverged"])) for k, v in (("before", before), ("after", after))}
+    return {"average": average, "diverged": diverged, "per_scenario": per_scenario}
 
 
-def evaluate_theta(theta, heldout, cost, horizon) -> dict:
-    """`evaluate` of the robust controller at log-parameters theta."""
-    return evaluate(to_gains(theta), heldout, cost, horizon)
-
-
-def paper_run(gains: Gains, dt: float, t_final: float = 20.0, settle: float = 10.0):
-    """The paper scenario over t_final s with the robust controller, and max ‖e‖ after settle s.
-
-    The maximum is NaN if the rollout diverged before `settle`.
-    """
-    traj = simulate(gains, paper_scenario(), dt=dt, t_final=t_final)
-    return traj, float(trajectory_metrics(traj, settle).max_error_settled)
+def paper_run(gains: Gains, dt: float, t_final: float = 20.0):
+    """The recorded paper scenario with the robust controller, for the tracking plot."""
+    return simulate(gains, paper_scenario(), dt=dt, t_final=t_final)

@@ -4,10 +4,9 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from tuning.objective import Horizon, batch_loss
+from tuning.objective import Objective, batch_loss
 from tuning.params import Bounds, project
 from tuning.tuner import Method, StepInfo
-from wmrjax import CostConfig
 from wmrjax.devices import replicate
 
 
@@ -19,24 +18,26 @@ def make_optimizer(learning_rate: float, clip_norm: float, max_bad_steps: int):
     )
 
 
-def loss_and_grad(cost: CostConfig, horizon: Horizon, grad_mode: str):
-    """theta, scenarios -> ((mean loss, Costs), gradient), by reverse or forward mode.
+def loss_and_grad(objective: Objective, grad_mode: str):
+    """theta, batch -> ((loss, (Terms, Costs)), gradient), by reverse or forward mode.
+
+    batch: a `tuning.objective.Batch` (scenarios and their reference costs).
 
     Forward mode pushes eight tangents through the rollout: memory independent of
     the horizon, and the same gradient as reverse mode.
     """
 
-    def loss(theta, scenarios):
-        return batch_loss(theta, scenarios, cost, horizon)
+    def loss(theta, batch):
+        return batch_loss(theta, batch.scenarios, batch.reference, objective)
 
     if grad_mode == "rev":
         return jax.value_and_grad(loss, has_aux=True)
     if grad_mode == "fwd":
 
-        def forward(theta, scenarios):
+        def forward(theta, batch):
             def with_aux(th):
-                value, costs = loss(th, scenarios)
-                return value, (value, costs)
+                value, aux = loss(th, batch)
+                return value, (value, aux)
 
             grad, aux = jax.jacfwd(with_aux, has_aux=True)(theta)
             return aux, grad
@@ -46,8 +47,7 @@ def loss_and_grad(cost: CostConfig, horizon: Horizon, grad_mode: str):
 
 
 def gradient_method(
-    cost: CostConfig,
-    horizon: Horizon,
+    objective: Objective,
     *,
     learning_rate: float,
     clip_norm: float,
@@ -57,24 +57,24 @@ def gradient_method(
 ) -> Method:
     """The default tuner as a `Method`; its state is (theta, optimizer state)."""
     optimizer = make_optimizer(learning_rate, clip_norm, max_bad_steps)
-    value_and_grad = loss_and_grad(cost, horizon, grad_mode)
+    value_and_grad = loss_and_grad(objective, grad_mode)
 
     @jax.jit
-    def update(theta, opt_state, scenarios):
-        (loss, costs), grad = value_and_grad(theta, scenarios)
+    def update(theta, opt_state, batch):
+        (loss, (_, costs)), grad = value_and_grad(theta, batch)
         updates, opt_state = optimizer.update(grad, opt_state, theta)
         theta = project(optax.apply_updates(theta, updates), bounds)
         return theta, opt_state, loss, jnp.linalg.norm(grad), jnp.sum(costs.diverged)
 
-    def step(state, scenarios):
+    def step(state, batch):
         theta, opt_state = state
-        theta, opt_state, loss, grad_norm, n_div = update(theta, opt_state, scenarios)
+        theta, opt_state, loss, grad_norm, n_div = update(theta, opt_state, batch)
         info = StepInfo(
             loss=float(loss),
             grad_norm=float(grad_norm),
             skipped=int(opt_state.total_notfinite),
             diverged=int(n_div),
-            rollouts=int(jax.tree.leaves(scenarios)[0].shape[0]),
+            rollouts=int(jax.tree.leaves(batch.scenarios)[0].shape[0]),
         )
         return (theta, opt_state), info
 

@@ -83,7 +83,7 @@ def run(
 
 
 def _scalars(evaluation: dict) -> dict:
-    return {k: v for k, v in evaluation.items() if not isinstance(v, list)}
+    return {k: v for k, v in evaluation.items() if isinstance(v, int | float)}
 
 
 def _save(path: Path, payload: dict) -> None:

@@ -1,12 +1,23 @@
-"""The tuning objective: mean `tracking_cost` loss over a batch of scenarios."""
+"""The tuning objective: per-scenario metrics, each normalised by the initial gains' value.
+
+Every scenario is scored by the user-facing metrics of its rollout (`wmrjax.Costs`:
+tracking in the transient, tracking under slip, the settled error, RMS and peak
+torque, divergence). Each metric is divided by its value for the initial gains
+on the same scenario, so that each term is 1 at the start whatever its units
+and size, and the weights say how much a 1 % change of each is worth. The
+batch objective mixes the mean over scenarios with the mean of the worst ones
+(CVaR), so that no scenario is sacrificed for the mean.
+"""
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
 from tuning.params import to_gains
 from wmrjax import CostConfig, Costs, Gains, Scenario, tracking_cost_batch
+from wmrjax.layers import safe_sqrt
 
 
 class Horizon(NamedTuple):
@@ -14,6 +25,112 @@ class Horizon(NamedTuple):
 
     dt: float  # s
     t_final: float  # s
+
+
+class Weights(NamedTuple):
+    """Weights of the normalised terms of one scenario's score, and of the worst scenarios.
+
+    The defaults are the balanced point of a measured trade-off (README, "What
+    the tuner optimises"): the approach (transient) and the RMS torque pull
+    against each other, so both weigh most; tracking under slip, the settled
+    error and the peak torque then improve with them.
+
+    Fields:
+        transient: ∫‖e‖²dt before `CostConfig.error_start` (the approach to the target).
+        tracking: ∫‖e‖²dt from error_start on (tracking under slip).
+        settled: max ‖e‖ from `CostConfig.settle` on.
+        rms_torque: RMS ‖τ‖.
+        peak_torque: max |τ_R|, |τ_L|.
+        divergence: per unit of (barrier + horizon lost) / t_final: a rollout
+            that diverges at once scores this much more; not normalised (it is 0
+            for healthy initial gains).
+        worst: the share of the batch objective given to the mean of the worst
+            scenarios (CVaR); 0 for the plain mean.
+        worst_fraction: the fraction of the batch that counts as the worst.
+    """
+
+    transient: float = 3.0
+    tracking: float = 1.5
+    settled: float = 1.0
+    rms_torque: float = 3.5
+    peak_torque: float = 2.0
+    divergence: float = 20.0
+    worst: float = 0.5
+    worst_fraction: float = 0.25
+
+
+class Floors(NamedTuple):
+    """Smallest denominators of the normalised terms: a metric near 0 at the initial
+    gains (no slip: no tracking error) is compared with this instead of noise.
+
+    Fields:
+        error: m²·s, for both ∫‖e‖²dt terms.
+        settled: m.
+        torque: N·m.
+    """
+
+    error: float = 1e-3
+    settled: float = 5e-3
+    torque: float = 1.0
+
+
+class Terms(NamedTuple):
+    """Per-scenario normalised terms: 1 where the metric equals its reference (see `Weights`).
+
+    Fields:
+        transient: transient_error / its reference.
+        tracking: error / its reference.
+        settled: max_error_settled / its reference.
+        rms_torque: rms_torque / its reference.
+        peak_torque: peak_torque / its reference.
+        divergence: (barrier + t_final - t_end) / t_final.
+    """
+
+    transient: Array
+    tracking: Array
+    settled: Array
+    rms_torque: Array
+    peak_torque: Array
+    divergence: Array
+
+
+def normalised_terms(costs: Costs, reference: Costs, t_final: float, floors: Floors) -> Terms:
+    """`Terms` of `costs` against `reference` (the initial gains on the same scenarios).
+
+    A settled error that is undefined (the rollout diverged before `settle`)
+    counts as its reference: the divergence term charges that rollout instead.
+    """
+
+    def ratio(value, ref, floor):
+        return value / jnp.maximum(ref, floor)
+
+    settled = jnp.where(jnp.isfinite(costs.max_error_settled), costs.max_error_settled, 0.0)
+    settled_ref = jnp.where(
+        jnp.isfinite(reference.max_error_settled), reference.max_error_settled, floors.settled
+    )
+    settled_term = ratio(settled, settled_ref, floors.settled)
+    torque_ref = jnp.maximum(reference.torque, floors.torque**2 * t_final)
+    return Terms(
+        transient=ratio(costs.transient_error, reference.transient_error, floors.error),
+        tracking=ratio(costs.error, reference.error, floors.error),
+        settled=jnp.where(jnp.isfinite(costs.max_error_settled), settled_term, 1.0),
+        rms_torque=safe_sqrt(costs.torque / torque_ref),
+        peak_torque=ratio(costs.peak_torque, reference.peak_torque, floors.torque),
+        divergence=(costs.barrier + t_final - costs.t_end) / t_final,
+    )
+
+
+def scenario_scores(terms: Terms, weights: Weights) -> Array:
+    """Weighted sum of the terms of each scenario: the weights' sum at the reference."""
+    return sum(getattr(weights, name) * value for name, value in terms._asdict().items())
+
+
+def batch_objective(scores: Array, weights: Weights) -> Array:
+    """(1 - worst)·mean + worst·(mean of the ceil(worst_fraction·n) highest scores)."""
+    n = scores.shape[0]
+    k = max(1, min(n, int(-(-weights.worst_fraction * n // 1))))
+    worst = jnp.mean(jax.lax.top_k(scores, k)[0])
+    return (1 - weights.worst) * jnp.mean(scores) + weights.worst * worst
 
 
 def batch_costs(
@@ -29,7 +146,28 @@ def batch_costs(
     )
 
 
-def batch_loss(theta: Array, scenarios: Scenario, cost: CostConfig, horizon: Horizon):
-    """(mean loss, per-scenario Costs) for log-parameters theta (8,)."""
-    costs = batch_costs(to_gains(theta), scenarios, cost, horizon)
-    return jnp.mean(costs.loss), costs
+class Batch(NamedTuple):
+    """A batch to score: scenarios and the initial gains' `Costs` on them (the normalisers)."""
+
+    scenarios: Scenario
+    reference: Costs
+
+
+class Objective(NamedTuple):
+    """What the tuners minimise, with everything it needs but the gains and the batch."""
+
+    cost: CostConfig
+    horizon: Horizon
+    weights: Weights
+    floors: Floors
+
+
+def batch_loss(theta: Array, scenarios: Scenario, reference: Costs, objective: Objective):
+    """(batch objective, (per-scenario Terms, Costs)) for log-parameters theta (8,).
+
+    reference: the initial gains' `Costs` on the same scenarios.
+    """
+    costs = batch_costs(to_gains(theta), scenarios, objective.cost, objective.horizon)
+    terms = normalised_terms(costs, reference, objective.horizon.t_final, objective.floors)
+    loss = batch_objective(scenario_scores(terms, objective.weights), objective.weights)
+    return loss, (terms, costs)

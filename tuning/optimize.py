@@ -1,14 +1,19 @@
 """Auto-tune the robust controller's gains over a distribution of slip scenarios.
 
-    python -m tuning.optimize                    # the default run (~1.5 min on 2 cores)
+    python -m tuning.optimize                    # the default run (~3 min on 2 cores)
     python -m tuning.optimize --no-compile-cache # the same, compiling everything afresh
     python -m tuning.optimize --config run.json  # settings from a file; flags override it
     python -m tuning.optimize --help             # every option and its default
 
-Tunes Λ, K, H, Ψ, ς, κ (the logs of the eight entries) to minimise the mean of
-`wmrjax.tracking_cost` over batches drawn by `wmrjax.sample_scenarios`, then
-reports held-out and paper-scenario results before and after, and checks the
-tuned gains at dt/4. Everything is written to --out.
+Tunes Λ, K, H, Ψ, ς, κ (the logs of the eight entries) over 20 s rollouts of
+scenarios drawn by `wmrjax.sample_scenarios`. Each scenario is scored by what
+users measure (`wmrjax.Costs`): ∫‖e‖²dt in the transient (before
+--error-start) and under slip (after it), max ‖e‖ after --settle, RMS and peak
+torque, each divided by its value for the initial gains on the same scenario,
+plus a divergence term; the batch objective mixes the mean score with the
+mean of the worst scenarios (tuning.objective). Reports every metric before
+and after on held-out scenarios (named ones, several outside the training
+ranges, and drawn ones), at dt and dt/4. Everything is written to --out.
 """
 
 import argparse
@@ -22,6 +27,7 @@ from pathlib import Path
 
 import jax
 
+from tuning.objective import Weights
 from wmrjax.compile_cache import add_compile_cache_flag, enable_compile_cache
 from wmrjax.devices import configure_cpu
 from wmrjax.scenario import SampleRanges
@@ -29,19 +35,19 @@ from wmrjax.scenario import SampleRanges
 EPILOG = """\
 files written to --out:
   config.json              every setting of the run: a valid --config file, read by --resume
-  result.json              held-out and paper-scenario results before and after, the gains,
-                           the dt/4 check, wall times, versions
+  result.json              every held-out metric before and after, per scenario and on average,
+                           at dt and at dt/4 (the dt/4 check), the objective, gains, wall times
   history.csv              one row per iteration: loss, gradient norm, gains, held-out loss
   gains.json               the tuned gains (wmrjax.Gains.load reads it);
                            gains_cmaes.json as well with --method both
   checkpoint_<method>.pkl  the optimiser state, every --checkpoint-every iterations
-  loss_curves.png, paper_tracking_<method>.png   unless --no-plots
+  loss_curves.png, paper_tracking_<method>.png, metric_changes_<method>.png   unless --no-plots
 
 config file (--config FILE): a JSON object with any of the keys of config.json (the
 options' names with "_" for "-", e.g. "t_final", "batch_size", "learning_rate"), plus
 "ranges": the scenario distribution, any fields of wmrjax.SampleRanges as [low, high]
 (the others keep their defaults), e.g.
-  {"t_final": 20.0, "ranges": {"long_amp": [0.5, 2.5], "t_on": [1.0, 8.0]}}
+  {"iterations": 60, "ranges": {"long_amp": [0.5, 2.5], "t_on": [1.0, 8.0]}}
 Options given on the command line override the file; its "out", if any, is ignored
 (the output directory comes from --out only).
 """
@@ -50,17 +56,18 @@ DEFAULTS = dict(
     method="gradient",  # the differentiable tuner; "cmaes" or "both" for the baseline
     iterations=40,  # Adam steps
     batch_size=8,  # training scenarios per step
-    heldout_size=16,  # held-out scenarios (plus the paper's)
+    pool_size=64,  # training scenarios, drawn once; their reference costs are computed once
+    heldout_size=16,  # drawn held-out scenarios (plus the named ones)
     seed=0,  # training batches and CMA-ES
     heldout_seed=None,  # None: seed + 1000, so held-out never overlaps training
     learning_rate=0.05,  # Adam step in log-gain units (≈ 5 % per step)
     clip_norm=1.0,  # global-norm clip of the gradient
-    effort_weight=1e-6,  # per (N·m)²: ∫‖τ‖²dt against ∫‖e‖²dt; stops wins by brute torque
-    error_start=3.0,  # s: tracking error counts from here (the start transient is skipped)
-    divergence_penalty=400.0,  # m² per second lost to divergence and per second at the |ζ1| limit
-    barrier_width=0.1,  # m: the loss's barrier on |ζ1| starts this far from the limit
+    **{f"weight_{k}": v for k, v in Weights()._asdict().items()},  # tuning.objective.Weights
+    error_start=3.0,  # s: the transient ends and tracking under slip starts here
+    settle=None,  # s: max ‖e‖ counts from here; None: 10 s, or half the horizon if shorter
+    barrier_width=0.1,  # m: the divergence term's barrier on |ζ1| starts this far from the limit
     ranges=None,  # the scenario distribution, wmrjax.SampleRanges fields (config file only)
-    t_final=8.0,  # s: horizon of training and held-out rollouts
+    t_final=20.0,  # s: horizon of training and held-out rollouts (the paper's)
     dt=1e-3,  # s: RK4 step
     fixed_batch=False,  # True: the same training batch every step
     grad_mode="fwd",  # forward mode, 8 tangents: no memory for the horizon; at this batch, with
@@ -77,6 +84,18 @@ DEFAULTS = dict(
     plots=True,
     compile_cache=True,  # compiled code kept on disk (wmrjax.compile_cache): fast repeated runs
 )
+
+
+WEIGHT_HELP = {  # tuning.objective.Weights: each term is 1 for the initial gains
+    "transient": "weight of ∫‖e‖²dt before --error-start, the approach",
+    "tracking": "weight of ∫‖e‖²dt after --error-start, tracking under slip",
+    "settled": "weight of max ‖e‖ after --settle",
+    "rms_torque": "weight of RMS torque",
+    "peak_torque": "weight of peak torque",
+    "divergence": "weight of (|ζ1| barrier + horizon lost to divergence) / t_final",
+    "worst": "share of the batch objective given to the mean of the worst scenarios",
+    "worst_fraction": "fraction of the batch that counts as the worst",
+}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -138,29 +157,35 @@ def build_parser() -> argparse.ArgumentParser:
         help="gradient global-norm clip (default: %(default)s)",
     )
     p.add_argument(
-        "--effort-weight",
-        type=float,
-        default=d["effort_weight"],
-        help="weight of ∫‖τ‖²dt per (N·m)²·s (default: %(default)s)",
+        "--pool-size",
+        type=int,
+        default=d["pool_size"],
+        help="training scenarios drawn once, batches taken from them (default: %(default)s)",
     )
+    for name, help_text in WEIGHT_HELP.items():
+        p.add_argument(
+            f"--weight-{name.replace('_', '-')}",
+            type=float,
+            default=d[f"weight_{name}"],
+            help=f"{help_text} (default: %(default)s)",
+        )
     p.add_argument(
         "--error-start",
         type=float,
         default=d["error_start"],
-        help="s; ∫‖e‖²dt counts from this time (default: %(default)s)",
+        help="s; end of the transient, start of tracking under slip (default: %(default)s)",
     )
     p.add_argument(
-        "--divergence-penalty",
+        "--settle",
         type=float,
-        default=d["divergence_penalty"],
-        help="m²; loss per second lost to divergence and per second at the |ζ1| limit "
-        "(default: %(default)s)",
+        default=d["settle"],
+        help="s; max ‖e‖ counts from here (default: 10, or t_final/2 if shorter)",
     )
     p.add_argument(
         "--barrier-width",
         type=float,
         default=d["barrier_width"],
-        help="m; width of the loss's barrier on |ζ1|, 0 for none (default: %(default)s)",
+        help="m; width of the divergence term's barrier on |ζ1|, 0 for none (default: %(default)s)",
     )
     p.add_argument(
         "--t-final",
@@ -254,7 +279,7 @@ def _check_args(parser: argparse.ArgumentParser, args) -> None:
     positive = [
         "iterations",
         "batch_size",
-        "heldout_size",
+        "pool_size",
         "learning_rate",
         "clip_norm",
         "t_final",
@@ -264,11 +289,11 @@ def _check_args(parser: argparse.ArgumentParser, args) -> None:
         "cmaes_sigma",
     ]
     nonnegative = [
-        "effort_weight",
+        "heldout_size",
         "error_start",
-        "divergence_penalty",
         "barrier_width",
         "checkpoint_every",
+        *(f"weight_{name}" for name in WEIGHT_HELP),
     ]
     for name in positive + nonnegative:
         value = getattr(args, name)
@@ -276,6 +301,17 @@ def _check_args(parser: argparse.ArgumentParser, args) -> None:
         if not (math.isfinite(value) and low_ok):
             bound = "> 0" if name in positive else ">= 0"
             parser.error(f"{_option(parser, name)} must be finite and {bound}, got {value}")
+    for name in ("weight_worst", "weight_worst_fraction"):
+        if getattr(args, name) > 1:
+            parser.error(f"{_option(parser, name)} must be in [0, 1], got {getattr(args, name)}")
+    if args.batch_size > args.pool_size:
+        parser.error(f"--batch-size {args.batch_size} is larger than --pool-size {args.pool_size}")
+    if not args.error_start < args.t_final:
+        parser.error(f"--error-start {args.error_start} must be before --t-final {args.t_final}")
+    if args.settle is None:
+        args.settle = min(10.0, args.t_final / 2)
+    if not 0 <= args.settle < args.t_final:
+        parser.error(f"--settle {args.settle} must be in [0, --t-final {args.t_final})")
 
 
 _RANGE_FLOORS = {"estimate_factor": 1e-3, "slip_ramp": 0.0}  # a model needs mass; ramps are ≥ 0

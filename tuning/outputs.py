@@ -66,3 +66,28 @@ def plot_paper_tracking(path: Path, before, after) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_metric_changes(path: Path, report: dict, metrics: tuple[str, ...]) -> None:
+    """Relative change of each metric after tuning: per scenario (dots) and of the mean (bar)."""
+    fig, ax = plt.subplots(figsize=(7.5, 4))
+    rows = np.arange(len(metrics))
+    means = [100 * report["average"][m]["change"] for m in metrics]
+    ax.barh(rows, means, color=["tab:green" if v <= 0 else "tab:red" for v in means], alpha=0.6)
+    for i, m in enumerate(metrics):
+        changes = [
+            100 * (v[m]["after"] / v[m]["before"] - 1)
+            for v in report["per_scenario"].values()
+            if np.isfinite(v[m]["before"]) and np.isfinite(v[m]["after"]) and v[m]["before"] > 0
+        ]
+        ax.plot(changes, np.full(len(changes), i), "k.", alpha=0.5)
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_yticks(rows, metrics)
+    ax.invert_yaxis()
+    ax.set_xlabel("change after tuning (%): bar = of the mean, dots = per scenario")
+    ax.set_xlim(-100, 100)
+    ax.grid(alpha=0.3, axis="x")
+    fig.suptitle("held-out scenarios at dt/4: tuned gains against the initial ones")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,4 +1,4 @@
-"""One tuning run end to end: set up, tune, evaluate, check, write outputs."""
+"""One tuning run end to end: set up, tune, evaluate, check at dt/4, write outputs."""
 
 import time
 from pathlib import Path
@@ -9,31 +9,53 @@ import numpy as np
 import optax
 
 from tuning.cmaes import cmaes_method
-from tuning.evaluation import evaluate, evaluate_theta, heldout_batch, paper_run
+from tuning.evaluation import (
+    METRICS,
+    compare,
+    evaluate_theta,
+    heldout_costs,
+    heldout_set,
+    mean_of_defined,
+    paper_run,
+    user_metrics,
+)
 from tuning.gradient import gradient_method
 from tuning.harness import run
-from tuning.objective import Horizon, batch_loss
-from tuning.outputs import plot_losses, plot_paper_tracking, write_history, write_json
+from tuning.objective import Batch, Floors, Horizon, Objective, Weights, batch_costs, batch_loss
+from tuning.outputs import (
+    plot_losses,
+    plot_metric_changes,
+    plot_paper_tracking,
+    write_history,
+    write_json,
+)
 from tuning.params import Bounds, project, to_gains, to_vector
 from wmrjax import CostConfig, Gains, SampleRanges, sample_scenarios
 from wmrjax.devices import replicate
 
-DT_CHECK_TOLERANCE = 0.02  # relative change of the held-out loss at dt/4 that flags an artefact
+DT_CHECK_TOLERANCE = 0.02  # relative change of an average metric at dt/4 that flags an artefact
 REACH_TOLERANCE = 0.02  # "reached the other's best" means within 2 % of it
 
 
-def _methods(args, cost, horizon, bounds):
+def objective_of(args) -> Objective:
+    """The `Objective` of the settings of `tuning.optimize`."""
+    cost = CostConfig(
+        error_start=args.error_start, barrier_width=args.barrier_width, settle=args.settle
+    )
+    weights = Weights(**{name: getattr(args, f"weight_{name}") for name in Weights._fields})
+    return Objective(cost, Horizon(args.dt, args.t_final), weights, Floors())
+
+
+def _methods(args, objective, bounds):
     gradient = gradient_method(
-        cost,
-        horizon,
+        objective,
         learning_rate=args.learning_rate,
         clip_norm=args.clip_norm,
         bounds=bounds,
         grad_mode=args.grad_mode,
     )
     cmaes = cmaes_method(
-        cost,
-        horizon,
+        objective,
         sigma0=args.cmaes_sigma,
         popsize=args.cmaes_popsize,
         bounds=bounds,
@@ -60,53 +82,84 @@ def _best_heldout(history: list[dict]) -> float:
     return min(row["heldout_loss"] for row in history if "heldout_loss" in row)
 
 
+def _training_batches(args, gains0: Gains, objective: Objective):
+    """train_batch(iteration) -> `Batch`: a draw without replacement from a fixed pool of
+    `pool_size` scenarios whose reference costs are computed once."""
+    ranges = SampleRanges(**{k: tuple(v) for k, v in args.ranges.items()})
+    key = jax.random.PRNGKey(args.seed)
+    pool = sample_scenarios(key, args.pool_size, ranges)
+    reference = jax.jit(lambda sc: batch_costs(gains0, sc, objective.cost, objective.horizon))(pool)
+
+    def train_batch(iteration):
+        draw = 0 if args.fixed_batch else iteration + 1
+        index = jax.random.permutation(jax.random.fold_in(key, draw), args.pool_size)
+        index = index[: args.batch_size]
+        return Batch(*jax.tree.map(lambda x: x[index], (pool, reference)))
+
+    return train_batch
+
+
+def _format_report(report: dict, label: str) -> str:
+    lines = [f"{label}: mean over the held-out scenarios (before -> after, change of the mean)"]
+    for m, v in report["average"].items():
+        lines.append(
+            f"  {m:18s} {v['before']:10.4g} -> {v['after']:10.4g}  {100 * v['change']:+6.1f} %"
+        )
+    d = report["diverged"]
+    lines.append(f"  {'diverged':18s} {d['before']:10d} -> {d['after']:10d}")
+    return "\n".join(lines)
+
+
+def _format_scenarios(report: dict) -> str:
+    lines = [
+        "per scenario, at dt/4 (before -> after):",
+        "  " + " ".join(f"{m:>22s}" for m in METRICS),
+    ]
+    for name, row in report["per_scenario"].items():
+        cells = " ".join(f"{row[m]['before']:10.4g}->{row[m]['after']:<10.4g}" for m in METRICS)
+        lines.append(f"  {name:18s} {cells}{'  DIVERGED' if row['diverged']['after'] else ''}")
+    return "\n".join(lines)
+
+
+def _dt_check(coarse: dict, fine: dict) -> dict:
+    """Relative change of each average metric of the tuned gains from dt to dt/4."""
+    change = {m: abs(fine[m]["after"] / coarse[m]["after"] - 1) for m in METRICS}
+    worst = max(change, key=change.get)
+    return {
+        "relative_change": change,
+        "worst": worst,
+        "artefact": bool(change[worst] > DT_CHECK_TOLERANCE),
+    }
+
+
 def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
     """Tune from gains0 with the settings `args` (those of `tuning.optimize`); write to out."""
     started = time.perf_counter()
-    cost = CostConfig(
-        effort_weight=args.effort_weight,
-        error_start=args.error_start,
-        divergence_penalty=args.divergence_penalty,
-        barrier_width=args.barrier_width,
-    )
-    horizon = Horizon(args.dt, args.t_final)
+    objective = objective_of(args)
     bounds = Bounds() if args.bounds else None
-    ranges = SampleRanges(**{k: tuple(v) for k, v in args.ranges.items()})
     theta0 = replicate(project(to_vector(gains0), bounds))  # one placement: compile once
+    gains0 = to_gains(theta0)
     heldout_seed = args.seed + 1000 if args.heldout_seed is None else args.heldout_seed
-    heldout = heldout_batch(heldout_seed, args.heldout_size, ranges)
-    key = jax.random.PRNGKey(args.seed)
-    first_batch = sample_scenarios(key, args.batch_size, ranges)
-
-    def train_batch(iteration):
-        if args.fixed_batch:
-            return first_batch
-        return sample_scenarios(jax.random.fold_in(key, iteration), args.batch_size, ranges)
+    ranges = SampleRanges(**{k: tuple(v) for k, v in args.ranges.items()})
+    names, heldout = heldout_set(heldout_seed, args.heldout_size, ranges)
+    reference = heldout_costs(gains0, heldout, objective)
+    train_batch = _training_batches(args, gains0, objective)
 
     evaluations = {}  # theta bytes -> evaluation: the harness and the report ask for the same ones
 
     def heldout_eval(theta):
         key = np.asarray(theta).tobytes()
         if key not in evaluations:
-            evaluations[key] = evaluate_theta(theta, heldout, cost, horizon)
+            evaluations[key] = evaluate_theta(theta, heldout, reference, objective)
         return evaluations[key]
 
-    train_loss = jax.jit(lambda th: batch_loss(th, first_batch, cost, horizon)[0])
-    before = {
-        "robust": heldout_eval(theta0),
-        "fl": evaluate(to_gains(theta0), heldout, cost, horizon, controller="fl"),
-        "train_loss": float(train_loss(theta0)),
-    }
-    paper_before, paper_max_e_before = paper_run(to_gains(theta0), args.dt)
-    print(
-        f"before: held-out {before['robust']['heldout_loss']:.4f} "
-        f"(FL {before['fl']['heldout_loss']:.4f}), paper {before['robust']['paper_loss']:.4f}, "
-        f"max ‖e‖ after 10 s on the paper scenario {paper_max_e_before:.4f} m",
-        flush=True,
-    )
+    first = train_batch(-1)
+    train_loss = jax.jit(lambda th: batch_loss(th, first.scenarios, first.reference, objective)[0])
+    before = heldout_eval(theta0)
+    print(f"before: held-out loss {before['heldout_loss']:.4f}", flush=True)
 
     histories, finals = {}, {}
-    for method, iterations in _methods(args, cost, horizon, bounds):
+    for method, iterations in _methods(args, objective, bounds):
         theta, history = run(
             method,
             theta0,
@@ -120,50 +173,52 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
         )
         histories[method.name], finals[method.name] = history, theta
 
+    fine_horizon = Horizon(args.dt / 4, args.t_final)
+    fine_before = user_metrics(heldout_costs(gains0, heldout, objective, fine_horizon))
+    fl_before = user_metrics(heldout_costs(gains0, heldout, objective, controller="fl"))
+    paper_before = paper_run(gains0, args.dt, args.t_final) if args.plots else None
     results = {}
     for name, theta in finals.items():
         gains = to_gains(theta)
         after = heldout_eval(theta)
-        fine = evaluate(gains, heldout, cost, Horizon(args.dt / 4, args.t_final))
-        shift = abs(fine["heldout_loss"] - after["heldout_loss"]) / after["heldout_loss"]
-        paper_after, paper_max_e_after = paper_run(gains, args.dt)
-        last = histories[name][-1]
+        report = compare(names, before["per_scenario"], after["per_scenario"])
+        fine_after = user_metrics(heldout_costs(gains, heldout, objective, fine_horizon))
+        fine_report = compare(names, fine_before, fine_after)
+        check = _dt_check(report["average"], fine_report["average"])
         results[name] = {
             "final_gains": gains.to_dict(),
+            "train_loss_before": float(train_loss(theta0)),
             "train_loss_after": float(train_loss(theta)),
-            "heldout_after": after,
-            "fl_heldout_after": evaluate(gains, heldout, cost, horizon, controller="fl"),
-            "paper_max_error_after_10s": paper_max_e_after,
-            "heldout_loss_change": after["heldout_loss"] / before["robust"]["heldout_loss"] - 1,
-            "dt_check": {
-                "dt": args.dt / 4,
-                "heldout_loss": fine["heldout_loss"],
-                "relative_change": shift,
-                "artefact": bool(shift > DT_CHECK_TOLERANCE),
-            },
-            "rollouts": last["rollouts"],
-            "wall_time_s": last["elapsed_s"],
-            "skipped_updates": last["skipped"],
+            "heldout_loss_before": before["heldout_loss"],
+            "heldout_loss_after": after["heldout_loss"],
+            "heldout_loss_change": after["heldout_loss"] / before["heldout_loss"] - 1,
+            "report": report,
+            "report_dt4": fine_report,
+            "dt_check": {"dt": args.dt / 4, **check},
+            "rollouts": histories[name][-1]["rollouts"],
+            "wall_time_s": histories[name][-1]["elapsed_s"],
+            "skipped_updates": histories[name][-1]["skipped"],
         }
         gains.save(out / ("gains.json" if name == _primary(finals) else f"gains_{name}.json"))
         if args.plots:
-            plot_paper_tracking(out / f"paper_tracking_{name}.png", paper_before, paper_after)
-        print(
-            f"[{name}] held-out {before['robust']['heldout_loss']:.4f} -> "
-            f"{after['heldout_loss']:.4f} ({100 * results[name]['heldout_loss_change']:+.1f} %), "
-            f"RMS torque {before['robust']['heldout_rms_torque']:.1f} -> "
-            f"{after['heldout_rms_torque']:.1f} N·m, diverged {after['heldout_diverged']}, "
-            f"paper {before['robust']['paper_loss']:.4f} -> {after['paper_loss']:.4f}, "
-            f"max ‖e‖ after 10 s {paper_max_e_before:.4f} -> {paper_max_e_after:.4f} m"
-        )
-        if shift > DT_CHECK_TOLERANCE:
-            print(
-                f"[{name}] WARNING: at dt/4 the held-out loss moves by {100 * shift:.1f} % "
-                f"(> {100 * DT_CHECK_TOLERANCE:.0f} %): the tuned gains exploit an integration "
-                f"artefact, not a better controller"
+            plot_paper_tracking(
+                out / f"paper_tracking_{name}.png",
+                paper_before,
+                paper_run(gains, args.dt, args.t_final),
             )
-        else:
-            print(f"[{name}] dt/4 check: held-out loss moves by {100 * shift:.2f} % (ok)")
+            plot_metric_changes(out / f"metric_changes_{name}.png", fine_report, METRICS)
+        print(
+            f"[{name}] held-out loss {before['heldout_loss']:.4f} -> {after['heldout_loss']:.4f} "
+            f"({100 * results[name]['heldout_loss_change']:+.1f} %)"
+        )
+        print(_format_report(fine_report, f"[{name}] at dt/4 = {args.dt / 4:g} s"))
+        print(_format_scenarios(fine_report))
+        worst = check["worst"]
+        verdict = "WARNING: an integration artefact" if check["artefact"] else "ok"
+        print(
+            f"[{name}] dt/4 check: the averages move by at most "
+            f"{100 * check['relative_change'][worst]:.2f} % ({worst}): {verdict}"
+        )
 
     comparison = None
     if len(finals) == 2:
@@ -177,11 +232,14 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
         print("comparison:", comparison)
 
     result = {
-        "initial_gains": to_gains(theta0).to_dict(),
-        "train_loss_before": before["train_loss"],
-        "heldout_before": before["robust"],
-        "fl_heldout_before": before["fl"],
-        "paper_max_error_after_10s_before": paper_max_e_before,
+        "initial_gains": gains0.to_dict(),
+        "objective": {
+            "weights": objective.weights._asdict(),
+            "floors": objective.floors._asdict(),
+            "cost": objective.cost._asdict(),
+        },
+        "heldout_scenarios": names,
+        "fl_initial_gains": {m: mean_of_defined(v) for m, v in fl_before.items()},
         "methods": results,
         "comparison": comparison,
         "wall_time_s": time.perf_counter() - started,

@@ -27,12 +27,15 @@ class CostConfig(NamedTuple):
             `DivergenceLimits()`, makes a lost second cost as much as the worst
             second of a healthy rollout.
         barrier_width: m, width of the barrier on |ζ1| (0 switches it off).
+        settle: s, `Costs.max_error_settled` is taken from this time on
+            (where the paper reads its figures).
     """
 
     effort_weight: float = 1e-6
     error_start: float = 0.0
     divergence_penalty: float = 400.0
     barrier_width: float = 0.1
+    settle: float = 10.0
 
 
 class Costs(NamedTuple):
@@ -44,14 +47,23 @@ class Costs(NamedTuple):
     different times with the RMS fields (means over each one's own window,
     stated by t_end) or with `loss` (which charges the lost horizon).
 
+    The maxima are taken over the samples t = 0, dt, ... before t_end (the
+    start of every healthy step), as `trajectory_metrics` takes them; their
+    gradients flow through the sample where the maximum is reached.
+
     Fields:
         error: m²·s, ∫‖e‖²dt from CostConfig.error_start to t_end.
+        transient_error: m²·s, ∫‖e‖²dt from 0 to min(error_start, t_end);
+            error + transient_error is ∫‖e‖²dt over the whole window.
         torque: (N·m)²·s, ∫‖τ‖²dt from 0 to t_end.
         barrier: s, ∫φ dt from 0 to t_end (see `CostConfig`), by trapezoids on the steps.
         loss: m²·s, error + effort_weight·torque + divergence_penalty·(barrier + lost).
         rms_error: m, √(error / (t_end - error_start)); NaN if the rollout
             diverged before error_start (an empty window).
         rms_torque: N·m, √(torque / t_end); NaN if it diverged at t = 0.
+        peak_torque: N·m, max |τ_R|, |τ_L| over the samples before t_end.
+        max_error_settled: m, max ‖e‖ over the samples from CostConfig.settle
+            to t_end; NaN if that window is empty (settle ≥ t_end).
         t_end: s, the end of the window the integrals cover.
         diverged: bool.
         t_diverged: s, when the first limit was crossed (interpolated between
@@ -60,11 +72,14 @@ class Costs(NamedTuple):
     """
 
     error: Array
+    transient_error: Array
     torque: Array
     barrier: Array
     loss: Array
     rms_error: Array
     rms_torque: Array
+    peak_torque: Array
+    max_error_settled: Array
     t_end: Array
     diverged: Array
     t_diverged: Array
@@ -82,14 +97,32 @@ def barrier_rate(zeta1_margin: Array, cost: CostConfig) -> Array:
     return jnp.where(cost.barrier_width > 0, closeness**2, 0.0)
 
 
-def integrated_costs(
-    totals: tuple[Array, Array, Array], cost: CostConfig, t_final, t_diverged, status
-) -> Costs:
-    """`Costs` from the integrals (error, torque, barrier) at the end of a rollout.
+class Totals(NamedTuple):
+    """What a rollout accumulates for its `Costs` (fields as there, except as noted).
+
+    Fields:
+        error: m²·s.
+        transient_error: m²·s.
+        torque: (N·m)²·s.
+        barrier: s.
+        peak_torque: N·m.
+        max_error_sq_settled: m², max ‖e‖² from settle on; 0 while none is sampled.
+    """
+
+    error: Array
+    transient_error: Array
+    torque: Array
+    barrier: Array
+    peak_torque: Array
+    max_error_sq_settled: Array
+
+
+def integrated_costs(totals: Totals, cost: CostConfig, t_final, t_diverged, status) -> Costs:
+    """`Costs` from the `Totals` at the end of a rollout.
 
     t_final: s, the horizon; t_diverged: s (+inf if healthy); status: `Reason` code.
     """
-    error, torque, barrier = totals
+    error, torque, barrier = totals.error, totals.torque, totals.barrier
     diverged = status != 0
     t_end = jnp.minimum(t_final, t_diverged)
     lost = t_final - t_end
@@ -99,13 +132,17 @@ def integrated_costs(
     def rms(total, window):  # NaN for an empty window: no healthy time to average over
         return jnp.where(window > 0, safe_sqrt(total / jnp.where(window > 0, window, 1.0)), jnp.nan)
 
+    settled = t_end > cost.settle
     return Costs(
         error=error,
+        transient_error=totals.transient_error,
         torque=torque,
         barrier=barrier,
         loss=loss,
         rms_error=rms(error, error_window),
         rms_torque=rms(torque, t_end),
+        peak_torque=totals.peak_torque,
+        max_error_settled=jnp.where(settled, safe_sqrt(totals.max_error_sq_settled), jnp.nan),
         t_end=t_end,
         diverged=diverged,
         t_diverged=t_diverged,

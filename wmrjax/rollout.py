@@ -25,7 +25,7 @@ from jax import Array
 
 from wmrjax import feedback_linearization, robust
 from wmrjax.control import AdaptiveGains, ControlOutput
-from wmrjax.costs import CostConfig, Costs, barrier_rate, integrated_costs
+from wmrjax.costs import CostConfig, Costs, Totals, barrier_rate, integrated_costs
 from wmrjax.devices import over_devices
 from wmrjax.divergence import DivergenceLimits, Margins, crossing_fraction, health
 from wmrjax.fusion import materialize
@@ -91,7 +91,8 @@ class LoopState(NamedTuple):
         pose: (3,) (x_M m, y_M m, θ rad).
         wheel_speed: (2,) rad/s.
         adaptive: `AdaptiveGains`, the controller's state.
-        cost_error: m²·s, running ∫‖e‖²dt.
+        cost_error: m²·s, running ∫‖e‖²dt from `CostConfig.error_start`.
+        cost_transient: m²·s, running ∫‖e‖²dt before it.
         cost_torque: (N·m)²·s, running ∫‖τ‖²dt.
     """
 
@@ -99,6 +100,7 @@ class LoopState(NamedTuple):
     wheel_speed: Array
     adaptive: AdaptiveGains
     cost_error: Array
+    cost_transient: Array
     cost_torque: Array
 
 
@@ -112,6 +114,8 @@ class _Carry(NamedTuple):
     y: LoopState  # last healthy state
     margins: Margins  # of y
     barrier: Array  # s, ∫φ dt so far (trapezoids on the steps' margins; see `CostConfig`)
+    peak_torque: Array  # N·m, max |τ| over the healthy steps so far
+    max_error_sq: Array  # m², max ‖e‖² over the healthy steps from `CostConfig.settle` on
     status: Array  # int32 Reason
     t_diverged: Array  # s, +inf while healthy
     last: _Sample | None  # last recorded sample (frozen after divergence)
@@ -133,8 +137,15 @@ def closed_loop(controller, plant):
         gains, scenario, cost = args
         out = controller(u.target, y.pose, y.wheel_speed, y.adaptive, gains, scenario.estimate)
         pose_dot, accel = plant(u, y.pose, y.wheel_speed, out.torque, scenario.robot)
-        error_rate = jnp.where(u.t >= cost.error_start, jnp.sum(out.error**2), 0.0)
-        rates = LoopState(pose_dot, accel, out.adaptive_rate, error_rate, jnp.sum(out.torque**2))
+        error_sq, counted = jnp.sum(out.error**2), u.t >= cost.error_start
+        rates = LoopState(
+            pose_dot,
+            accel,
+            out.adaptive_rate,
+            jnp.where(counted, error_sq, 0.0),
+            jnp.where(counted, 0.0, error_sq),
+            jnp.sum(out.torque**2),
+        )
         return materialize((rates, out), u.t)
 
     return vector_field
@@ -165,7 +176,9 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
     args = (gains, scenario, cost)
     model = scenario.estimate
     zero = jnp.zeros((), dtype)
-    y0 = LoopState(scenario.pose0, jnp.zeros(2, dtype), AdaptiveGains.zeros(dtype), zero, zero)
+    y0 = LoopState(
+        scenario.pose0, jnp.zeros(2, dtype), AdaptiveGains.zeros(dtype), zero, zero, zero
+    )
 
     def check(u, y):
         return health(u, y.pose, y.wheel_speed, y.adaptive, model, limits)
@@ -185,10 +198,19 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
         healthy = alive & (reason == 0)
         crossing = nodes[0].t + dt * crossing_fraction(carry.margins, margins_next, reason)
         phi = barrier_rate(carry.margins.zeta1, cost) + barrier_rate(margins_next.zeta1, cost)
+        settled = alive & (nodes[0].t >= cost.settle)
         next_carry = _Carry(
             y=_where(healthy, y_next, carry.y),
             margins=_where(healthy, margins_next, carry.margins),
             barrier=jnp.where(healthy, carry.barrier + dt / 2 * phi, carry.barrier),
+            peak_torque=jnp.where(
+                alive,
+                jnp.maximum(carry.peak_torque, jnp.max(jnp.abs(out.torque))),
+                carry.peak_torque,
+            ),
+            max_error_sq=jnp.where(
+                settled, jnp.maximum(carry.max_error_sq, jnp.sum(out.error**2)), carry.max_error_sq
+            ),
             status=jnp.where(alive, reason, carry.status),
             t_diverged=jnp.where(alive & (reason != 0), crossing, carry.t_diverged),
             last=_where(alive, _sample(nodes[0], y_in, out, model), carry.last) if record else None,
@@ -208,6 +230,8 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
         y=y0,
         margins=margins0,
         barrier=zero,
+        peak_torque=zero,
+        max_error_sq=zero,
         status=status0,
         t_diverged=jnp.where(status0 != 0, zero, jnp.inf),
         last=sample_at(u0, y0) if record else None,
@@ -217,7 +241,14 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
 
     t_final = n_steps * dt
     if not record:
-        totals = (final.y.cost_error, final.y.cost_torque, final.barrier)
+        totals = Totals(
+            error=final.y.cost_error,
+            transient_error=final.y.cost_transient,
+            torque=final.y.cost_torque,
+            barrier=final.barrier,
+            peak_torque=final.peak_torque,
+            max_error_sq_settled=final.max_error_sq,
+        )
         return integrated_costs(totals, cost, t_final, final.t_diverged, final.status)
     diverged = final.status != 0
     u_last = signals_at(scenario, jnp.asarray(t_final, dtype))

@@ -211,95 +211,111 @@ def nominal_scenario() -> Scenario:
 class SampleRanges(NamedTuple):
     """Uniform ranges (low, high) that `sample_scenarios` draws from.
 
-    The defaults bracket the paper's Section 4 (whose values are given in brackets).
+    The defaults cover what users test around the paper's Section 4 (whose
+    values are given in brackets): slips up to 1.5× the paper's, slip windows
+    that stop (about half of them inside a 20 s horizon), curved targets, a
+    controller model 50 % light to 20 % heavy, and initial headings.
 
     Fields:
         long_amp: γ̇_R, γ̇_L amplitude, m/s [2, 1.5].
         long_freq: γ̇_R, γ̇_L frequency, rad/s [1, 0.5].
         lateral: η̇ bias, m/s [0.5].
         t_on: slip onset, s [2].
+        slip_duration: s, t_off - t_on [inf: the paper's slips never stop].
+        slip_ramp: s, edge of the slip window [0: a step].
         dist_bias: τ_d bias per wheel, N·m [3, 2.5].
         dist_amp: τ_d amplitude, N·m [1, 1].
         dist_freq: τ_d frequency, rad/s [0.5, 0.4].
         estimate_factor: controller model / true robot, per inertial parameter [0.8].
         target_speed: target drift speed, m/s [0.56].
         target_heading: target drift direction, rad [0.46].
-        slip_ramp: s, edge of the slip window [0: a step].
+        target_curve_amp: m, amplitude of the target's sinusoid per axis [0: a line].
+        target_curve_freq: rad/s, its frequency per axis [-].
+        heading0: rad, the robot's initial heading [0].
     """
 
-    long_amp: tuple[float, float] = (0.5, 2.0)
+    long_amp: tuple[float, float] = (0.5, 3.0)
     long_freq: tuple[float, float] = (0.3, 1.2)
-    lateral: tuple[float, float] = (-0.6, 0.6)
+    lateral: tuple[float, float] = (-0.75, 0.75)
     t_on: tuple[float, float] = (1.0, 4.0)
+    slip_duration: tuple[float, float] = (4.0, 30.0)
+    slip_ramp: tuple[float, float] = (0.0, 0.5)
     dist_bias: tuple[float, float] = (1.0, 4.0)
     dist_amp: tuple[float, float] = (0.0, 1.5)
     dist_freq: tuple[float, float] = (0.2, 1.0)
-    estimate_factor: tuple[float, float] = (0.6, 1.0)
+    estimate_factor: tuple[float, float] = (0.5, 1.2)
     target_speed: tuple[float, float] = (0.3, 0.8)
     target_heading: tuple[float, float] = (0.0, 0.9)
-    slip_ramp: tuple[float, float] = (0.0, 0.0)
+    target_curve_amp: tuple[float, float] = (0.0, 0.8)
+    target_curve_freq: tuple[float, float] = (0.2, 0.6)
+    heading0: tuple[float, float] = (-0.5, 0.5)
 
 
 def sample_scenarios(key: Array, n: int, ranges: SampleRanges = SampleRanges()) -> Scenario:
     """Draw a batch of `n` scenarios around `paper_scenario()` (leading axis n).
 
-    Drawn independently per scenario: longitudinal slip amplitudes, frequencies
-    and phases (each wheel), lateral slip, onset time, disturbance bias,
-    amplitude, frequency and phase (each wheel), the controller model's factor
-    on each of the five inertial parameters, and the target's speed and heading.
-    The target starts where the paper's does, the robot at the origin, θ = 0.
+    Drawn independently per scenario, each from its own key (so narrowing one
+    range changes no other draw): longitudinal slip amplitudes, frequencies
+    and phases (each wheel), lateral slip, the slip window (onset, duration,
+    edge), disturbance bias, amplitude, frequency and phase (each wheel), the
+    controller model's factor on each of the five inertial parameters, the
+    target's drift speed and heading and its sinusoid (amplitude, frequency,
+    phase per axis), and the robot's initial heading. The target starts where
+    the paper's line does (plus its sinusoid), the robot at the origin.
     """
     if n < 1:
         raise ValueError(f"n must be a positive number of scenarios, got {n}")
-    all_keys = jax.random.split(key, 16)
-    keys = iter(all_keys[:-1])  # the last key is the ramp's: adding it changed no other draw
+    keys = dict(zip(_DRAWS, jax.random.split(key, len(_DRAWS)), strict=True))
 
-    def uniform(bounds, shape=()):
+    def uniform(name, bounds, shape=()):
         low, high = bounds
-        return jax.random.uniform(next(keys), (n, *shape), minval=low, maxval=high)
+        return jax.random.uniform(keys[name], (n, *shape), minval=low, maxval=high)
 
     two_pi = (0.0, 2 * math.pi)
     zeros = jnp.zeros((n, 1))
     paper = paper_scenario()
-    speed, heading = uniform(ranges.target_speed), uniform(ranges.target_heading)
-    low_ramp, high_ramp = ranges.slip_ramp
+    speed = uniform("target_speed", ranges.target_speed)
+    heading = uniform("target_heading", ranges.target_heading)
+    t_on = uniform("t_on", ranges.t_on)
     slip = SlipProfile(
-        bias=jnp.concatenate([jnp.zeros((n, 2)), uniform(ranges.lateral, (1,))], axis=1),
-        amp=jnp.concatenate([uniform(ranges.long_amp, (2,)), zeros], axis=1),
-        freq=jnp.concatenate([uniform(ranges.long_freq, (2,)), zeros], axis=1),
-        phase=jnp.concatenate([uniform(two_pi, (2,)), zeros], axis=1),
-        t_on=uniform(ranges.t_on),
-        t_off=jnp.full((n,), math.inf),
-        ramp=jax.random.uniform(
-            all_keys[-1], (n,), minval=ranges.slip_ramp[0], maxval=ranges.slip_ramp[1]
-        ),
+        bias=jnp.concatenate([jnp.zeros((n, 2)), uniform("lateral", ranges.lateral, (1,))], axis=1),
+        amp=jnp.concatenate([uniform("long_amp", ranges.long_amp, (2,)), zeros], axis=1),
+        freq=jnp.concatenate([uniform("long_freq", ranges.long_freq, (2,)), zeros], axis=1),
+        phase=jnp.concatenate([uniform("slip_phase", two_pi, (2,)), zeros], axis=1),
+        t_on=t_on,
+        t_off=t_on + uniform("slip_duration", ranges.slip_duration),
+        ramp=uniform("slip_ramp", ranges.slip_ramp),
     )
     disturbance = Sinusoid(
-        bias=uniform(ranges.dist_bias, (2,)),
-        amp=uniform(ranges.dist_amp, (2,)),
-        freq=uniform(ranges.dist_freq, (2,)),
-        phase=uniform(two_pi, (2,)),
+        bias=uniform("dist_bias", ranges.dist_bias, (2,)),
+        amp=uniform("dist_amp", ranges.dist_amp, (2,)),
+        freq=uniform("dist_freq", ranges.dist_freq, (2,)),
+        phase=uniform("dist_phase", two_pi, (2,)),
     )
     target = Target(
         p0=jnp.broadcast_to(paper.target.p0, (n, 2)),
         vel=jnp.stack([speed * jnp.cos(heading), speed * jnp.sin(heading)], axis=1),
-        amp=jnp.zeros((n, 2)),
-        freq=jnp.zeros((n, 2)),
-        phase=jnp.zeros((n, 2)),
+        amp=uniform("target_curve_amp", ranges.target_curve_amp, (2,)),
+        freq=uniform("target_curve_freq", ranges.target_curve_freq, (2,)),
+        phase=uniform("target_curve_phase", two_pi, (2,)),
     )
     robot = RobotParams(*(jnp.broadcast_to(v, (n,)) for v in paper.robot))
-    factors = uniform(ranges.estimate_factor, (len(INERTIAL_FIELDS),))
+    factors = uniform("estimate_factor", ranges.estimate_factor, (len(INERTIAL_FIELDS),))
     estimate = robot._replace(
         **{name: getattr(robot, name) * factors[:, i] for i, name in enumerate(INERTIAL_FIELDS)}
     )
+    heading0 = uniform("heading0", ranges.heading0)
     return Scenario(
         slip=slip,
         disturbance=disturbance,
         target=target,
-        pose0=jnp.zeros((n, 3)),
+        pose0=jnp.concatenate([jnp.zeros((n, 2)), heading0[:, None]], axis=1),
         robot=robot,
         estimate=estimate,
     )
+
+
+_DRAWS = (*SampleRanges._fields, "slip_phase", "dist_phase", "target_curve_phase")
 
 
 def stack_scenarios(scenarios: list[Scenario]) -> Scenario:

@@ -1,0 +1,135 @@
+"""The tuning objective: normalised per-scenario terms, weights and the worst-case mix."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import wmrjax as w
+from tuning.objective import (
+    Floors,
+    Horizon,
+    Objective,
+    Weights,
+    batch_costs,
+    batch_loss,
+    batch_objective,
+    normalised_terms,
+    scenario_scores,
+)
+from tuning.params import to_gains, to_vector
+
+T, DT = 2.0, 1e-3
+COST = w.CostConfig(error_start=0.5, settle=1.0)
+
+
+@pytest.fixture(scope="module")
+def pair():
+    """Two scenarios, the paper's gains (reference) and other gains, recorded and costed."""
+    scenarios = w.sample_scenarios(jax.random.PRNGKey(7), 2)
+    g0 = w.Gains.paper()
+    g1 = g0._replace(lam=g0.lam * 1.3, k=g0.k * 0.8, varsigma=g0.varsigma * 1.2)
+    costs = {
+        name: batch_costs(g, scenarios, COST, Horizon(DT, T))
+        for name, g in (("g0", g0), ("g1", g1))
+    }
+    trajs = {
+        name: w.simulate_batch(g, scenarios, t_final=T) for name, g in (("g0", g0), ("g1", g1))
+    }
+    return scenarios, g1, costs, trajs
+
+
+def _by_hand(traj, i):
+    """The metrics of scenario i from its recorded samples (NumPy, trapezoids)."""
+    t = np.asarray(traj.t[i])
+    e2 = np.sum(np.asarray(traj.error[i]) ** 2, axis=1)
+    tau = np.asarray(traj.torque[i])
+
+    def integral(y, mask):
+        return np.sum(np.diff(t[mask]) * (y[mask][1:] + y[mask][:-1]) / 2)
+
+    starts = slice(0, -1)  # the costs' maxima are over the samples at the start of each step
+    return {
+        "transient": integral(e2, t <= 0.5),
+        "settled": np.sqrt(e2[starts][t[starts] >= 1.0].max()),
+        "peak_torque": np.abs(tau[starts]).max(),
+    }
+
+
+def test_terms_against_hand_computed_values(pair):
+    _, _, costs, trajs = pair
+    terms = normalised_terms(costs["g1"], costs["g0"], T, Floors())
+    for i in range(2):
+        a, b = _by_hand(trajs["g1"], i), _by_hand(trajs["g0"], i)
+        np.testing.assert_allclose(terms.transient[i], a["transient"] / b["transient"], rtol=1e-3)
+        # the integrals after the slip onset are checked against DOP853 in test_reference;
+        # here the normalisation: ratios of the RK4 integrals, computed by hand
+        c1, c0 = costs["g1"], costs["g0"]
+        floors = Floors()
+        tracking = c1.error[i] / max(c0.error[i], floors.error)
+        np.testing.assert_allclose(terms.tracking[i], tracking, rtol=1e-12)
+        settled = a["settled"] / max(b["settled"], floors.settled)
+        np.testing.assert_allclose(terms.settled[i], settled, rtol=1e-9)
+        np.testing.assert_allclose(
+            terms.rms_torque[i], np.sqrt(c1.torque[i] / c0.torque[i]), rtol=1e-12
+        )
+        np.testing.assert_allclose(
+            terms.peak_torque[i], a["peak_torque"] / b["peak_torque"], rtol=1e-9
+        )
+    np.testing.assert_array_equal(terms.divergence, 0.0)
+    # the reference against itself (no floors): every term is 1, the score is the weights' sum
+    own = normalised_terms(costs["g0"], costs["g0"], T, Floors(error=0.0, settled=0.0, torque=0.0))
+    for value in own[:-1]:
+        np.testing.assert_allclose(value, 1.0, rtol=1e-12)
+    weights = Weights()
+    total = sum(weights[:5])
+    np.testing.assert_allclose(scenario_scores(own, weights), total, rtol=1e-12)
+
+
+def test_floors_and_divergence():
+    g = w.Gains.paper()
+    no_slip = w.nominal_scenario()  # exact model, no slip, no disturbance: e → 0 after the start
+    singular = w.paper_scenario()._replace(
+        target=w.paper_scenario().target._replace(p0=jnp.zeros(2))
+    )
+    batch = w.stack_scenarios([no_slip, singular])
+    cost = w.CostConfig(error_start=1.5, settle=1.5)
+    costs = batch_costs(g, batch, cost, Horizon(DT, T))
+    floors = Floors(error=1.0)
+    terms = normalised_terms(costs, costs, T, floors)
+    assert float(costs.error[0]) < 1.0  # below the floor: compared with the floor, not itself
+    np.testing.assert_allclose(terms.tracking[0], costs.error[0] / 1.0, rtol=1e-12)
+    # diverged at t = 0: the whole horizon is lost; its undefined settled error counts as 1
+    assert bool(costs.diverged[1]) and float(costs.t_end[1]) == 0.0
+    np.testing.assert_allclose(terms.divergence[1], (costs.barrier[1] + T) / T, rtol=1e-12)
+    assert float(terms.settled[1]) == 1.0
+    assert all(np.all(np.isfinite(x)) for x in terms)
+
+
+def test_batch_objective_mixes_the_mean_and_the_worst():
+    scores = jnp.array([1.0, 5.0, 2.0, 4.0, 3.0, 0.5, 7.0, 1.5])
+    weights = Weights(worst=0.5, worst_fraction=0.25)  # the worst 2 of 8: 7 and 5
+    expected = 0.5 * np.mean(scores) + 0.5 * 6.0
+    np.testing.assert_allclose(batch_objective(scores, weights), expected, rtol=1e-12)
+    np.testing.assert_allclose(
+        batch_objective(scores, weights._replace(worst=0.0)), np.mean(scores), rtol=1e-12
+    )
+    # at least one scenario counts as the worst
+    np.testing.assert_allclose(
+        batch_objective(scores, Weights(worst=1.0, worst_fraction=0.01)), 7.0
+    )
+
+
+def test_objective_gradient_is_finite_and_moves_every_gain(pair):
+    scenarios, g1, costs, _ = pair
+    objective = Objective(COST, Horizon(DT, T), Weights(), Floors())
+
+    def loss(theta):
+        return batch_loss(theta, scenarios, costs["g0"], objective)[0]
+
+    theta = to_vector(g1)
+    value, grad = jax.value_and_grad(loss)(theta)
+    assert np.isfinite(value) and np.all(np.isfinite(grad))
+    assert np.all(np.abs(np.asarray(grad)) > 0)
+    np.testing.assert_allclose(jax.jacfwd(loss)(theta), grad, rtol=1e-7, atol=1e-12)
+    assert to_gains(theta).lam.shape == (2,)
