@@ -6,13 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tuning.objective import (
-    Objective,
-    batch_costs,
-    batch_objective,
-    normalised_terms,
-    scenario_scores,
-)
+from tuning.objective import Objective, batch_costs, objective_value
 from tuning.params import to_gains
 from wmrjax import (
     Costs,
@@ -87,7 +81,7 @@ def _costs(gains, scenarios, cost, horizon, controller):
     return batch_costs(gains, scenarios, cost, horizon, controller)
 
 
-def heldout_costs(
+def costs_of(
     gains: Gains, scenarios: Scenario, objective: Objective, horizon=None, controller="robust"
 ) -> Costs:
     """Per-scenario `Costs` of a batch as NumPy arrays; horizon: default the objective's."""
@@ -114,18 +108,12 @@ def user_metrics(costs: Costs) -> dict[str, np.ndarray]:
     }
 
 
-def heldout_loss(costs: Costs, reference: Costs, objective: Objective) -> float:
-    """The tuning objective on a held-out batch, against its reference costs."""
-    terms = normalised_terms(costs, reference, objective.horizon.t_final, objective.floors)
-    return float(batch_objective(scenario_scores(terms, objective.weights), objective.weights))
-
-
 def evaluate(gains: Gains, heldout: Scenario, reference: Costs, objective: Objective) -> dict:
     """Held-out loss, the mean of each metric (over the scenarios where it is defined),
     the number diverged, and the per-scenario metrics (lists)."""
-    costs = heldout_costs(gains, heldout, objective)
+    costs = costs_of(gains, heldout, objective)
     metrics = user_metrics(costs)
-    row = {"heldout_loss": heldout_loss(costs, reference, objective)}
+    row = {"heldout_loss": float(objective_value(costs, reference, objective)[0])}
     row.update({f"heldout_{name}": mean_of_defined(metrics[name]) for name in METRICS})
     row["heldout_diverged"] = int(metrics["diverged"].sum())
     row["per_scenario"] = {name: [float(x) for x in value] for name, value in metrics.items()}

@@ -162,12 +162,17 @@ class Objective(NamedTuple):
     floors: Floors
 
 
+def objective_value(costs: Costs, reference: Costs, objective: Objective):
+    """(batch objective, per-scenario Terms) of a batch's `Costs` against its reference."""
+    terms = normalised_terms(costs, reference, objective.horizon.t_final, objective.floors)
+    return batch_objective(scenario_scores(terms, objective.weights), objective.weights), terms
+
+
 def batch_loss(theta: Array, scenarios: Scenario, reference: Costs, objective: Objective):
     """(batch objective, (per-scenario Terms, Costs)) for log-parameters theta (8,).
 
     reference: the initial gains' `Costs` on the same scenarios.
     """
     costs = batch_costs(to_gains(theta), scenarios, objective.cost, objective.horizon)
-    terms = normalised_terms(costs, reference, objective.horizon.t_final, objective.floors)
-    loss = batch_objective(scenario_scores(terms, objective.weights), objective.weights)
+    loss, terms = objective_value(costs, reference, objective)
     return loss, (terms, costs)

@@ -12,8 +12,8 @@ from tuning.cmaes import cmaes_method
 from tuning.evaluation import (
     METRICS,
     compare,
+    costs_of,
     evaluate_theta,
-    heldout_costs,
     heldout_set,
     mean_of_defined,
     paper_run,
@@ -21,7 +21,15 @@ from tuning.evaluation import (
 )
 from tuning.gradient import gradient_method
 from tuning.harness import run
-from tuning.objective import Batch, Floors, Horizon, Objective, Weights, batch_costs, batch_loss
+from tuning.objective import (
+    Batch,
+    Floors,
+    Horizon,
+    Objective,
+    Weights,
+    batch_costs,
+    batch_loss,
+)
 from tuning.outputs import (
     plot_losses,
     plot_metric_changes,
@@ -82,12 +90,13 @@ def _best_heldout(history: list[dict]) -> float:
     return min(row["heldout_loss"] for row in history if "heldout_loss" in row)
 
 
-def _training_batches(args, gains0: Gains, objective: Objective):
+def _training_batches(args, ranges: SampleRanges, gains0: Gains, objective: Objective):
     """train_batch(iteration) -> `Batch`: a draw without replacement from a fixed pool of
     `pool_size` scenarios whose reference costs are computed once."""
-    ranges = SampleRanges(**{k: tuple(v) for k, v in args.ranges.items()})
     key = jax.random.PRNGKey(args.seed)
     pool = sample_scenarios(key, args.pool_size, ranges)
+    # gains0 closed over (a compile-time constant): passed as an argument, as `costs_of`
+    # does, it changes the last bits of the references, and the tuned gains with them
     reference = jax.jit(lambda sc: batch_costs(gains0, sc, objective.cost, objective.horizon))(pool)
 
     def train_batch(iteration):
@@ -142,8 +151,8 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
     heldout_seed = args.seed + 1000 if args.heldout_seed is None else args.heldout_seed
     ranges = SampleRanges(**{k: tuple(v) for k, v in args.ranges.items()})
     names, heldout = heldout_set(heldout_seed, args.heldout_size, ranges)
-    reference = heldout_costs(gains0, heldout, objective)
-    train_batch = _training_batches(args, gains0, objective)
+    reference = costs_of(gains0, heldout, objective)
+    train_batch = _training_batches(args, ranges, gains0, objective)
 
     evaluations = {}  # theta bytes -> evaluation: the harness and the report ask for the same ones
 
@@ -153,8 +162,9 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
             evaluations[key] = evaluate_theta(theta, heldout, reference, objective)
         return evaluations[key]
 
-    first = train_batch(-1)
+    first = train_batch(-1)  # draw 0: the batch of --fixed-batch
     train_loss = jax.jit(lambda th: batch_loss(th, first.scenarios, first.reference, objective)[0])
+    train_loss_before = float(train_loss(theta0))
     before = heldout_eval(theta0)
     print(f"before: held-out loss {before['heldout_loss']:.4f}", flush=True)
 
@@ -174,20 +184,20 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
         histories[method.name], finals[method.name] = history, theta
 
     fine_horizon = Horizon(args.dt / 4, args.t_final)
-    fine_before = user_metrics(heldout_costs(gains0, heldout, objective, fine_horizon))
-    fl_before = user_metrics(heldout_costs(gains0, heldout, objective, controller="fl"))
+    fine_before = user_metrics(costs_of(gains0, heldout, objective, fine_horizon))
+    fl_before = user_metrics(costs_of(gains0, heldout, objective, controller="fl"))
     paper_before = paper_run(gains0, args.dt, args.t_final) if args.plots else None
     results = {}
     for name, theta in finals.items():
         gains = to_gains(theta)
         after = heldout_eval(theta)
         report = compare(names, before["per_scenario"], after["per_scenario"])
-        fine_after = user_metrics(heldout_costs(gains, heldout, objective, fine_horizon))
+        fine_after = user_metrics(costs_of(gains, heldout, objective, fine_horizon))
         fine_report = compare(names, fine_before, fine_after)
         check = _dt_check(report["average"], fine_report["average"])
         results[name] = {
             "final_gains": gains.to_dict(),
-            "train_loss_before": float(train_loss(theta0)),
+            "train_loss_before": train_loss_before,
             "train_loss_after": float(train_loss(theta)),
             "heldout_loss_before": before["heldout_loss"],
             "heldout_loss_after": after["heldout_loss"],

@@ -115,7 +115,7 @@ class _Carry(NamedTuple):
     margins: Margins  # of y
     barrier: Array  # s, ∫φ dt so far (trapezoids on the steps' margins; see `CostConfig`)
     peak_torque: Array  # N·m, max |τ| over the healthy steps so far
-    max_error_sq: Array  # m², max ‖e‖² over the healthy steps from `CostConfig.settle` on
+    max_error_sq_settled: Array  # m², max ‖e‖² over the healthy steps from `CostConfig.settle` on
     status: Array  # int32 Reason
     t_diverged: Array  # s, +inf while healthy
     last: _Sample | None  # last recorded sample (frozen after divergence)
@@ -208,8 +208,10 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
                 jnp.maximum(carry.peak_torque, jnp.max(jnp.abs(out.torque))),
                 carry.peak_torque,
             ),
-            max_error_sq=jnp.where(
-                settled, jnp.maximum(carry.max_error_sq, jnp.sum(out.error**2)), carry.max_error_sq
+            max_error_sq_settled=jnp.where(
+                settled,
+                jnp.maximum(carry.max_error_sq_settled, jnp.sum(out.error**2)),
+                carry.max_error_sq_settled,
             ),
             status=jnp.where(alive, reason, carry.status),
             t_diverged=jnp.where(alive & (reason != 0), crossing, carry.t_diverged),
@@ -231,7 +233,7 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
         margins=margins0,
         barrier=zero,
         peak_torque=zero,
-        max_error_sq=zero,
+        max_error_sq_settled=zero,
         status=status0,
         t_diverged=jnp.where(status0 != 0, zero, jnp.inf),
         last=sample_at(u0, y0) if record else None,
@@ -247,7 +249,7 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
             torque=final.y.cost_torque,
             barrier=final.barrier,
             peak_torque=final.peak_torque,
-            max_error_sq_settled=final.max_error_sq,
+            max_error_sq_settled=final.max_error_sq_settled,
         )
         return integrated_costs(totals, cost, t_final, final.t_diverged, final.status)
     diverged = final.status != 0
