@@ -1,8 +1,21 @@
 """The experiment scripts run at small sizes and report comparable rows."""
 
-import pytest
+import json
+from pathlib import Path
 
-from experiments import paper_scenario
+import jax.numpy as jnp
+import jupytext
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import wmrjax as w  # noqa: E402
+from experiments import paper_figures, paper_scenario, sweep  # noqa: E402
+
+NOTEBOOKS = Path(__file__).parent.parent / "experiments" / "notebooks"
 
 
 def test_paper_scenario_rows_state_their_window():
@@ -18,3 +31,60 @@ def test_settle_outside_the_horizon_is_a_usage_error():
     with pytest.raises(SystemExit) as exit_info:
         paper_scenario.main(["--t-final", "3.0", "--settle", "5", "--no-compile-cache"])
     assert exit_info.value.code == 2
+
+
+def test_paper_figures_flag_fl_show_it_with_the_guard_only_and_overlay_tuned_gains(tmp_path):
+    path = tmp_path / "gains.json"
+    w.Gains.paper()._replace(lam=jnp.array([3.0, 3.0])).save(path)
+    # 3 s covers FL's singular h at 2.58 s; 1 ms is enough for these checks
+    args = ["--gains", str(path), "--t-final", "3.0", "--dt", "1e-3", "--out", str(tmp_path)]
+    report = paper_figures.main([*args, "--no-compile-cache"])
+    runs = report["runs"]
+    assert set(runs) == {
+        "robust, smooth layers",
+        "robust, paper layers",
+        "FL",
+        "FL, guard only",
+        "tuned, smooth layers",
+        "tuned, paper layers",
+    }
+    assert runs["FL"]["diverged"] and runs["FL"]["reason"] == "SINGULAR"
+    assert runs["FL, guard only"]["t_diverged_s"] > runs["FL"]["t_diverged_s"]
+    for label in ("robust, smooth layers", "robust, paper layers"):
+        row = runs[label]
+        assert not row["diverged"] and row["final_y_hat_Nm"] > 0
+        assert row["integral_error_sq_before_slip_m2s"] > row["integral_error_sq_after_slip_m2s"]
+    tuned, paper = runs["tuned, smooth layers"], runs["robust, smooth layers"]  # larger Λ
+    assert tuned["integral_error_sq_before_slip_m2s"] < paper["integral_error_sq_before_slip_m2s"]
+    assert json.loads((tmp_path / "metrics.json").read_text())["runs"] == runs
+    for name in ("fig3_paths", "fig4_position_errors", "fig5_velocity_errors", "fig6_torques"):
+        assert (tmp_path / f"{name}.png").stat().st_size > 10_000
+
+
+def test_sweep_quick_grids_and_heatmaps(tmp_path):
+    report = sweep.main(["--quick", "--out", str(tmp_path), "--no-compile-cache"])
+    assert set(report["grids"]) == {"slip", "lateral", "model"}
+    for name, grid in report["grids"].items():
+        assert len(grid["x_values"]) == len(grid["y_values"]) == 3
+        for controller in ("robust", "fl"):
+            cells = np.array(grid[controller]["error_m2s"])
+            assert cells.shape == (3, 3) and np.all(np.isfinite(cells))
+        assert (tmp_path / f"sweep_{name}.png").exists()
+    slip = report["grids"]["slip"]
+    assert not np.any(slip["robust"]["diverged"])
+    # no slip at all (first column): FL survives; the paper's slips and more break it
+    fl_diverged = np.array(slip["fl"]["diverged"])
+    assert not fl_diverged[:, 0].any() and fl_diverged[0, 1:].all()
+
+
+@pytest.mark.parametrize("name", ["quickstart", "slip_robustness", "scenario_gradients"])
+def test_notebooks_run_at_the_small_size(name, monkeypatch):
+    """Each notebook's code cells, in order, in one namespace: what a kernel would run."""
+    monkeypatch.setenv("WMRJAX_NOTEBOOK_SIZE", "small")
+    notebook = jupytext.read(NOTEBOOKS / f"{name}.py")
+    cells = [c.source for c in notebook.cells if c.cell_type == "code"]
+    assert len(cells) >= 3 and any(c.cell_type == "markdown" for c in notebook.cells)
+    namespace = {"__name__": "__main__"}
+    for source in cells:
+        exec(compile(source, f"{name}.py", "exec"), namespace)
+    plt.close("all")

@@ -57,3 +57,31 @@ def test_check_grads_both_modes_short_horizon():
     jax.test_util.check_grads(
         loss, (_flat(w.Gains.paper()),), order=1, modes=["fwd", "rev"], eps=1e-6, rtol=1e-4
     )
+
+
+def test_paper_layers_reproduce_the_measured_run():
+    # paper-notes: the printed layers with ς = 0.1 m, κ = 1 rad/s give ∫‖e‖²dt ≈ 2.537 over
+    # 20 s and an RMS torque ≈ 38 N·m once RK4 is converged (dt ≤ 0.5 ms)
+    gains = w.Gains.paper()._replace(varsigma=0.1, kappa=1.0)
+    costs = w.tracking_cost(gains, w.paper_scenario(), layers="paper", dt=5e-4)
+    assert not costs.diverged
+    assert float(costs.error) == pytest.approx(2.537, abs=0.005)
+    assert float(costs.rms_torque) == pytest.approx(38.0, abs=1.0)
+
+
+def test_paper_layers_give_finite_gradients_that_differ_from_the_smooth_ones():
+    sc, gains = w.paper_scenario(), w.Gains.paper()._replace(varsigma=0.1, kappa=1.0)
+
+    def loss(vec, layers):
+        costs = w.tracking_cost(_unflat(vec), sc, layers=layers, dt=5e-4, t_final=6.0)
+        return costs.error, costs
+
+    x = _flat(gains)
+    grads, errors = {}, {}
+    for layers in ("smooth", "paper"):
+        grads[layers], costs = jax.jacfwd(loss, has_aux=True)(x, layers)
+        errors[layers] = float(costs.error)
+        assert np.all(np.isfinite(grads[layers])) and not costs.diverged
+    # the variants track alike, but the printed one has no blend: its gradient differs
+    assert errors["paper"] == pytest.approx(errors["smooth"], rel=0.01)
+    assert not np.allclose(grads["paper"], grads["smooth"], rtol=1e-3)

@@ -69,9 +69,9 @@ def test_error_start_skips_the_transient():
 
 def test_jit_equals_eager():
     g, sc = w.Gains.paper(), w.paper_scenario()
-    jitted = w.tracking_cost(g, sc, t_final=0.01)
+    jitted = w.tracking_cost(g, sc, t_final=0.003)  # three steps: eager mode is slow
     with jax.disable_jit():
-        eager = w.tracking_cost(g, sc, t_final=0.01)
+        eager = w.tracking_cost(g, sc, t_final=0.003)
     for a, b in zip(jitted, eager, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-10)
 

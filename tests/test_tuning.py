@@ -10,7 +10,8 @@ import jax
 import numpy as np
 import pytest
 
-from tuning import optimize
+from experiments import pareto
+from tuning import harness, optimize
 from tuning.evaluation import METRICS, named_scenarios
 from tuning.gradient import loss_and_grad
 from tuning.objective import Batch, Floors, Horizon, Objective, Weights, batch_costs
@@ -94,16 +95,29 @@ def test_tiny_gradient_run_lowers_loss_and_writes_everything(tmp_path):
     rows = _history(out)
     assert len(rows) == 5 and float(rows[-1]["loss"]) < float(rows[1]["loss"])
     assert result["methods"]["gradient"]["dt_check"]["dt"] == pytest.approx(2.5e-4)
+    # experiments.pareto reads its points from this result
+    point, references = pareto.front_point(saved), pareto.reference_points(saved)
+    average = run["report_dt4"]["average"]
+    assert point["rms_torque"] == average["rms_torque"]["after"]
+    assert references["Gains.paper()"]["whole_error"] == average["whole_error"]["before"]
+    pareto.plot(out / "pareto.png", [{"weight": 3.5, **point}], references, 3.5)
+    assert (out / "pareto.png").stat().st_size > 10_000
 
 
-def test_resume_ends_with_the_same_gains(tmp_path):
-    base = [*TINY, "--checkpoint-every", "2"]
-    full = optimize.main([*base, "--iterations", "4", "--out", str(tmp_path / "full")])
+def test_resume_ends_with_the_same_gains(tmp_path, monkeypatch):
+    base = [*TINY, "--iterations", "4", "--checkpoint-every", "2"]
+    full = optimize.main([*base, "--out", str(tmp_path / "full")])
     part = tmp_path / "part"
-    optimize.main([*base, "--iterations", "2", "--out", str(part)])
-    config = json.loads((part / "config.json").read_text())
-    config["iterations"] = 4  # as if a 4-iteration run had been killed after its checkpoint
-    (part / "config.json").write_text(json.dumps(config))
+    save = harness._save
+
+    def save_then_die(path, payload):  # the run is killed right after its first checkpoint
+        save(path, payload)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(harness, "_save", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        optimize.main([*base, "--out", str(part)])
+    monkeypatch.undo()
     resumed = optimize.main(["--resume", "--out", str(part)])
     final = resumed["methods"]["gradient"]["final_gains"]
     assert final == full["methods"]["gradient"]["final_gains"]
@@ -210,8 +224,9 @@ def test_bad_arguments_are_one_error_line_and_status_2(tmp_path, capsys, make_ar
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 7 is open: every average improves except RMS torque (+1.0 % here, +0.9 % "
-    "in the default run); strict, so the test fails once a change meets the target",
+    reason="issue 7 is open: this 6 s run improves every average except the whole-run error "
+    "(+1.2 %; the default 20 s run meets every target, seeds 1 and 2 miss it by +0.1 % and "
+    "+1.8 %); strict, so the test fails once a change meets the target here",
 )
 def test_a_small_run_improves_every_heldout_metric(tmp_path):
     args = ["--t-final", "6", "--error-start", "2", "--settle", "4", "--pool-size", "16"]

@@ -60,6 +60,8 @@ def test_inconsistent_batch_shapes_name_the_field():
 def test_unknown_controller_and_bad_cost():
     with pytest.raises(ValueError, match="controller"):
         w.simulate(w.Gains.paper(), w.paper_scenario(), controller="pid", t_final=0.01)
+    with pytest.raises(ValueError, match="layers must be one of"):
+        w.tracking_cost(w.Gains.paper(), w.paper_scenario(), layers="printed", t_final=0.01)
     with pytest.raises(ValueError, match="cost.effort_weight"):
         w.tracking_cost(w.Gains.paper(), w.paper_scenario(), w.CostConfig(effort_weight=-1.0))
 

@@ -10,10 +10,17 @@ from tuning.tuner import Method, StepInfo
 from wmrjax.devices import replicate
 
 
-def make_optimizer(learning_rate: float, clip_norm: float, max_bad_steps: int):
-    """clip_by_global_norm → adam, skipped wholesale when the gradient is not finite."""
+def make_optimizer(
+    learning_rate: float, clip_norm: float, max_bad_steps: int, decay_steps: int, lr_final: float
+):
+    """clip_by_global_norm → adam, skipped wholesale when the gradient is not finite.
+
+    The learning rate falls from `learning_rate` to `lr_final` × it along a cosine
+    over `decay_steps` updates, and stays there (lr_final = 1: constant).
+    """
+    schedule = optax.cosine_decay_schedule(learning_rate, decay_steps, alpha=lr_final)
     return optax.apply_if_finite(
-        optax.chain(optax.clip_by_global_norm(clip_norm), optax.adam(learning_rate)),
+        optax.chain(optax.clip_by_global_norm(clip_norm), optax.adam(schedule)),
         max_consecutive_errors=max_bad_steps,
     )
 
@@ -52,11 +59,13 @@ def gradient_method(
     learning_rate: float,
     clip_norm: float,
     bounds: Bounds | None,
+    decay_steps: int,
+    lr_final: float = 1.0,
     grad_mode: str = "rev",
     max_bad_steps: int = 1000,
 ) -> Method:
     """The default tuner as a `Method`; its state is (theta, optimizer state)."""
-    optimizer = make_optimizer(learning_rate, clip_norm, max_bad_steps)
+    optimizer = make_optimizer(learning_rate, clip_norm, max_bad_steps, decay_steps, lr_final)
     value_and_grad = loss_and_grad(objective, grad_mode)
 
     @jax.jit

@@ -61,6 +61,7 @@ DEFAULTS = dict(
     seed=0,  # training batches and CMA-ES
     heldout_seed=None,  # None: seed + 1000, so held-out never overlaps training
     learning_rate=0.05,  # Adam step in log-gain units (≈ 5 % per step)
+    lr_final=0.1,  # the learning rate falls to this fraction of --lr over the run (cosine)
     clip_norm=1.0,  # global-norm clip of the gradient
     **{f"weight_{k}": v for k, v in Weights()._asdict().items()},  # tuning.objective.Weights
     error_start=3.0,  # s: the transient ends and tracking under slip starts here
@@ -149,6 +150,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=d["learning_rate"],
         help="Adam learning rate on log-gains (default: %(default)s)",
+    )
+    p.add_argument(
+        "--lr-final",
+        type=float,
+        default=d["lr_final"],
+        help="where the learning rate falls to, as a fraction of --lr, along a cosine over"
+        " --iterations; 1: constant (default: %(default)s)",
     )
     p.add_argument(
         "--clip-norm",
@@ -292,6 +300,7 @@ def _check_args(parser: argparse.ArgumentParser, args) -> None:
         "heldout_size",
         "error_start",
         "barrier_width",
+        "lr_final",
         "checkpoint_every",
         *(f"weight_{name}" for name in WEIGHT_HELP),
     ]
@@ -301,7 +310,7 @@ def _check_args(parser: argparse.ArgumentParser, args) -> None:
         if not (math.isfinite(value) and low_ok):
             bound = "> 0" if name in positive else ">= 0"
             parser.error(f"{_option(parser, name)} must be finite and {bound}, got {value}")
-    for name in ("weight_worst", "weight_worst_fraction"):
+    for name in ("lr_final", "weight_worst", "weight_worst_fraction"):
         if getattr(args, name) > 1:
             parser.error(f"{_option(parser, name)} must be in [0, 1], got {getattr(args, name)}")
     if args.batch_size > args.pool_size:

@@ -60,6 +60,8 @@ def _methods(args, objective, bounds):
         learning_rate=args.learning_rate,
         clip_norm=args.clip_norm,
         bounds=bounds,
+        decay_steps=args.iterations,
+        lr_final=args.lr_final,
         grad_mode=args.grad_mode,
     )
     cmaes = cmaes_method(

@@ -13,7 +13,7 @@ from jax import Array
 
 from wmrjax.fusion import materialize
 from wmrjax.gains import Gains
-from wmrjax.layers import layer_direction
+from wmrjax.layers import LAYERS, Layers
 from wmrjax.plant import heading, pose_rate
 from wmrjax.robot import RobotParams
 from wmrjax.signals import TargetState
@@ -53,13 +53,21 @@ def solve_h(zeta: Array, rhs: Array, robot: RobotParams) -> Array:
 
 
 def velocity_command(
-    target: TargetState, pose: Array, gamma_hat: Array, gains: Gains, model: RobotParams
+    target: TargetState,
+    pose: Array,
+    gamma_hat: Array,
+    gains: Gains,
+    model: RobotParams,
+    layers: Layers = LAYERS["smooth"],
 ):
-    """v_c of (15) with the robust term χ̂ of (29): returns (v_c (2,) rad/s, e (2,) m)."""
+    """v_c of (15) with the robust term χ̂ of (29): returns (v_c (2,) rad/s, e (2,) m).
+
+    layers: the boundary-layer variant of χ̂ (`wmrjax.layers.LAYERS`).
+    """
     zeta, target_vel = target_in_body(target, pose, heading(pose[2], gains.kappa))
     e = tracking_error(zeta, model)
     zeta, target_vel, e = materialize((zeta, target_vel, e), gains.kappa)
-    chi_hat = gamma_hat * layer_direction(e, gains.varsigma)
+    chi_hat = gamma_hat * layers.direction(e, gains.varsigma)
     rhs = materialize(-gains.lam * e - target_vel - chi_hat, gains.kappa)
     return solve_h(zeta, rhs, model), e
 
@@ -73,16 +81,18 @@ def velocity_command_and_rate(
     gains: Gains,
     model: RobotParams,
     pose_heading: tuple[Array, Array],
+    layers: Layers = LAYERS["smooth"],
 ) -> tuple[Array, Array, Array]:
     """(v_c, v̇_c, e): the command, its exact time derivative (rad/s²) and the error.
 
     model: the controller's robot model (its geometry enters h and the kinematics);
-    pose_heading: (cos θ, sin θ) of the pose.
+    pose_heading: (cos θ, sin θ) of the pose; layers: as in `velocity_command`.
     """
     pose_dot = pose_rate(wheel_speed, jnp.zeros_like(pose), model, pose_heading)
 
     def command(pose_, gamma_, pos_, vel_):
-        return velocity_command(TargetState(pos_, vel_, target.acc), pose_, gamma_, gains, model)
+        target_ = TargetState(pos_, vel_, target.acc)
+        return velocity_command(target_, pose_, gamma_, gains, model, layers)
 
     (v_c, e), (v_c_dot, _) = jax.jvp(
         command,

@@ -31,6 +31,7 @@ from wmrjax.divergence import DivergenceLimits, Margins, crossing_fraction, heal
 from wmrjax.fusion import materialize
 from wmrjax.gains import Gains
 from wmrjax.integrators import rk4
+from wmrjax.layers import LAYERS
 from wmrjax.plant import plant_rates
 from wmrjax.robot import RobotParams
 from wmrjax.scenario import Scenario
@@ -39,6 +40,13 @@ from wmrjax.validation import check_call
 
 BLOCK_STEPS = 100  # steps whose time-only signals are evaluated together (and recomputed together)
 CONTROLLERS = {"robust": robust.control, "fl": feedback_linearization.control}
+
+
+def control_law(controller: str, layers: str):
+    """The controller function of a name, with the robust terms' boundary-layer variant."""
+    if controller == "robust":
+        return functools.partial(robust.control, layers=LAYERS[layers])
+    return CONTROLLERS[controller]  # FL has no robust term: the layers do not enter it
 
 
 class Trajectory(NamedTuple):
@@ -169,9 +177,9 @@ def _sample(u: Signals, y: LoopState, out: ControlOutput, model: RobotParams) ->
     )
 
 
-def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, record):
+def _rollout(gains, scenario, cost, limits, *, controller, layers, dt, n_steps, plant, record):
     dtype = scenario.pose0.dtype
-    vector_field = closed_loop(CONTROLLERS[controller], plant)
+    vector_field = closed_loop(control_law(controller, layers), plant)
     step = rk4(vector_field, dt)
     args = (gains, scenario, cost)
     model = scenario.estimate
@@ -269,7 +277,7 @@ def _rollout(gains, scenario, cost, limits, *, controller, dt, n_steps, plant, r
     )
 
 
-_STATIC = ("controller", "dt", "n_steps", "plant", "record")
+_STATIC = ("controller", "layers", "dt", "n_steps", "plant", "record")
 _rollout_jit = jax.jit(_rollout, static_argnames=_STATIC)
 
 
@@ -278,6 +286,7 @@ def simulate(
     scenario: Scenario,
     *,
     controller: str = "robust",
+    layers: str = "smooth",
     dt: float = 1e-3,
     t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
@@ -287,19 +296,25 @@ def simulate(
 
     gains: `Gains`; scenario: one `Scenario` (vmap over a batch at the top, or use
     `simulate_batch`); controller: "robust" (the paper's) or "fl" (baseline);
+    layers: the robust terms' boundary layers, "smooth" (differentiable, the
+    default) or "paper" (the printed piecewise (29), (36); stiff inside the
+    layer, so use a converged dt): see `wmrjax.layers`;
     dt, t_final: step and horizon in s (the horizon is rounded to whole steps);
     limits: what counts as divergence; plant: the vector field, with the
     signature of `wmrjax.plant.plant_rates`.
-    Works under jit (dt, t_final, controller, plant static), vmap and grad.
+    Works under jit (dt, t_final, controller, layers, plant static), vmap and grad.
     Concrete bad inputs raise ValueError naming the field.
     """
-    n_steps = check_call(gains, scenario, controller, dt, t_final, CONTROLLERS, limits=limits)
+    n_steps = check_call(
+        gains, scenario, controller, dt, t_final, CONTROLLERS, limits=limits, layers=layers
+    )
     return _rollout_jit(
         gains,
         scenario,
         CostConfig(),
         limits,
         controller=controller,
+        layers=layers,
         dt=dt,
         n_steps=n_steps,
         plant=plant,
@@ -313,6 +328,7 @@ def tracking_cost(
     cost: CostConfig = CostConfig(),
     *,
     controller: str = "robust",
+    layers: str = "smooth",
     dt: float = 1e-3,
     t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
@@ -325,7 +341,15 @@ def tracking_cost(
     Differentiate `Costs.loss` (or any field) with jax.grad / jax.jacfwd.
     """
     n_steps = check_call(
-        gains, scenario, controller, dt, t_final, CONTROLLERS, limits=limits, cost=cost
+        gains,
+        scenario,
+        controller,
+        dt,
+        t_final,
+        CONTROLLERS,
+        limits=limits,
+        cost=cost,
+        layers=layers,
     )
     return _rollout_jit(
         gains,
@@ -333,6 +357,7 @@ def tracking_cost(
         cost,
         limits,
         controller=controller,
+        layers=layers,
         dt=dt,
         n_steps=n_steps,
         plant=plant,
@@ -345,6 +370,7 @@ def simulate_batch(
     scenarios: Scenario,
     *,
     controller: str = "robust",
+    layers: str = "smooth",
     dt: float = 1e-3,
     t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
@@ -354,9 +380,25 @@ def simulate_batch(
 
     The batch is split over all devices (`wmrjax.devices.over_devices`).
     """
-    check_call(gains, scenarios, controller, dt, t_final, CONTROLLERS, limits=limits, batch_ndim=1)
+    check_call(
+        gains,
+        scenarios,
+        controller,
+        dt,
+        t_final,
+        CONTROLLERS,
+        limits=limits,
+        layers=layers,
+        batch_ndim=1,
+    )
     fn = functools.partial(
-        simulate, controller=controller, dt=dt, t_final=t_final, limits=limits, plant=plant
+        simulate,
+        controller=controller,
+        layers=layers,
+        dt=dt,
+        t_final=t_final,
+        limits=limits,
+        plant=plant,
     )
     return over_devices(lambda batch: jax.vmap(fn, in_axes=(None, 0))(gains, batch), scenarios)
 
@@ -367,6 +409,7 @@ def tracking_cost_batch(
     cost: CostConfig = CostConfig(),
     *,
     controller: str = "robust",
+    layers: str = "smooth",
     dt: float = 1e-3,
     t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
@@ -386,10 +429,17 @@ def tracking_cost_batch(
         CONTROLLERS,
         limits=limits,
         cost=cost,
+        layers=layers,
         batch_ndim=1,
     )
     fn = functools.partial(
-        tracking_cost, controller=controller, dt=dt, t_final=t_final, limits=limits, plant=plant
+        tracking_cost,
+        controller=controller,
+        layers=layers,
+        dt=dt,
+        t_final=t_final,
+        limits=limits,
+        plant=plant,
     )
     return over_devices(
         lambda batch: jax.vmap(fn, in_axes=(None, 0, None))(gains, batch, cost), scenarios

@@ -13,6 +13,7 @@ from wmrjax.costs import CostConfig
 from wmrjax.divergence import DivergenceLimits
 from wmrjax.gains import SHAPES as _GAIN_SHAPES
 from wmrjax.gains import Gains
+from wmrjax.layers import LAYERS
 from wmrjax.scenario import Scenario, paper_scenario
 
 _INF_ALLOWED = {"slip.t_off"}  # +inf means "never switched off"
@@ -144,7 +145,7 @@ def check_cost(cost) -> None:
     if not isinstance(cost, CostConfig):
         raise ValueError(
             f"cost must be a wmrjax.CostConfig, got {type(cost).__name__} ({cost!r}); "
-            "dt, t_final, controller and limits are keyword-only, "
+            "dt, t_final, controller, layers and limits are keyword-only, "
             "e.g. tracking_cost(gains, scenario, dt=1e-3)"
         )
     for name, leaf in zip(cost._fields, cost, strict=True):
@@ -169,11 +170,23 @@ def check_limits(limits) -> None:
 
 
 def check_call(
-    gains, scenario, controller, dt, t_final, controllers, *, limits, cost=None, batch_ndim=0
+    gains,
+    scenario,
+    controller,
+    dt,
+    t_final,
+    controllers,
+    *,
+    limits,
+    layers="smooth",
+    cost=None,
+    batch_ndim=0,
 ) -> int:
     """All checks of a rollout call; returns the number of steps."""
     if controller not in controllers:
         raise ValueError(f"controller must be one of {sorted(controllers)}, got {controller!r}")
+    if layers not in LAYERS:
+        raise ValueError(f"layers must be one of {sorted(LAYERS)}, got {layers!r}")
     check_gains(gains)
     check_limits(limits)
     check_scenario(scenario, batch_ndim)

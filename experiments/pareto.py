@@ -1,0 +1,142 @@
+"""The tracking-effort Pareto front of tuned robust gains, on held-out 20 s scenarios.
+
+    python -m experiments.pareto [--weights 1 2 3.5 6 10] [--out DIR] [--quick]
+
+Runs the default tuner (`python -m tuning.optimize`) once per RMS-torque weight
+(--weight-rms-torque; every other setting at its default), each into its own
+subdirectory of --out, and plots the held-out averages at dt/4 of each tuned
+gain set: ∫‖e‖²dt over the whole run and from --error-start (tracking under
+slip) against RMS torque, with `Gains.paper()`, the default tuner's gains (the
+default weight) and FL with `Gains.paper()` marked. FL's averages are the
+tuner's report of it (at dt, not dt/4) and cover each rollout's healthy window
+only; the share of its held-out rollouts that diverged is in the legend.
+Writes pareto.json and pareto.png.
+
+The tuning runs are sequential: each one already fills the machine's cores
+with its batch, so vmapping over the weights would add no parallelism here.
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+from experiments.common import output_dir
+from tuning import optimize
+from wmrjax.compile_cache import add_compile_cache_flag
+
+DEFAULT_WEIGHTS = (1.0, 2.0, 3.5, 6.0, 10.0)
+QUICK = [  # seconds-long tuning runs: for the tests
+    *("--iterations", "2", "--batch-size", "2", "--pool-size", "4", "--heldout-size", "1"),
+    *("--t-final", "2.5", "--error-start", "1.0", "--eval-every", "2", "--checkpoint-every", "0"),
+]
+
+
+def front_point(result: dict) -> dict:
+    """The tuned gains' held-out averages at dt/4 from a tuner's result.json."""
+    average = result["methods"]["gradient"]["report_dt4"]["average"]
+    return {
+        name: average[name]["after"] for name in ("whole_error", "tracking_error", "rms_torque")
+    }
+
+
+def reference_points(result: dict) -> dict:
+    """Gains.paper() (robust, at dt/4) and FL with it (at dt) on the same held-out set."""
+    average = result["methods"]["gradient"]["report_dt4"]["average"]
+    paper = {
+        name: average[name]["before"] for name in ("whole_error", "tracking_error", "rms_torque")
+    }
+    fl = {name: result["fl_initial_gains"][name] for name in paper}
+    share = result["fl_initial_gains"]["diverged"]
+    return {"Gains.paper()": paper, f"FL, Gains.paper() (at dt; {share:.0%} diverged)": fl}
+
+
+def plot(path: Path, points: list[dict], references: dict, default_weight: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, metric, label in zip(
+        axes,
+        ("whole_error", "tracking_error"),
+        ("∫‖e‖²dt, whole run (m²·s)", "∫‖e‖²dt from --error-start (m²·s)"),
+        strict=True,
+    ):
+        torque = [p["rms_torque"] for p in points]
+        ax.plot(torque, [p[metric] for p in points], "o-", label="tuned, per RMS-torque weight")
+        for p in points:
+            ax.annotate(f"{p['weight']:g}", (p["rms_torque"], p[metric]), fontsize=8)
+        default = [p for p in points if p["weight"] == default_weight]
+        for p in default:
+            ax.plot(
+                p["rms_torque"], p[metric], "s", ms=11, mfc="none", mew=2, label="default tuner"
+            )
+        for (name, ref), marker in zip(references.items(), ("*", "X"), strict=True):
+            ax.plot(ref["rms_torque"], ref[metric], marker, ms=13, label=name)
+        ax.set(xlabel="RMS torque (N·m)", ylabel=label, yscale="log")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("held-out scenarios: tracking against effort (labels: RMS-torque weight)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.pareto",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--weights",
+        type=float,
+        nargs="+",
+        default=list(DEFAULT_WEIGHTS),
+        help="RMS-torque weights, one tuning run each (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--out", default=None, help="output directory (default: ./wmrjax-runs/pareto-<time>)"
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="seconds-long tuning runs (for the tests)"
+    )
+    add_compile_cache_flag(parser)
+    args = parser.parse_args(argv)
+    if any(not weight >= 0 for weight in args.weights):
+        parser.error(f"--weights must be >= 0, got {args.weights}")
+    out = output_dir(args.out, "pareto")
+    default_weight = optimize.DEFAULTS["weight_rms_torque"]
+
+    points, references = [], None
+    for weight in args.weights:
+        tuner_args = [*(QUICK if args.quick else []), "--weight-rms-torque", str(weight)]
+        tuner_args += ["--no-plots", "--out", str(out / f"weight_{weight:g}")]
+        if not args.compile_cache:
+            tuner_args.append("--no-compile-cache")
+        result = optimize.main(tuner_args)
+        points.append(
+            {
+                "weight": weight,
+                **front_point(result),
+                "gains": result["methods"]["gradient"]["final_gains"],
+            }
+        )
+        references = references or reference_points(result)
+    report = {"points": points, "references": references, "default_weight": default_weight}
+    (out / "pareto.json").write_text(json.dumps(report, indent=2) + "\n")
+    plot(out / "pareto.png", points, references, default_weight)
+    for p in points:
+        print(
+            f"weight {p['weight']:6g}: "
+            + " ".join(f"{k} {p[k]:.4g}" for k in ("whole_error", "tracking_error", "rms_torque"))
+        )
+    for name, ref in references.items():
+        print(f"{name}: " + " ".join(f"{k} {v:.4g}" for k, v in ref.items()))
+    print("wrote", out / "pareto.json", "and", out / "pareto.png")
+    return report
+
+
+if __name__ == "__main__":
+    main()
