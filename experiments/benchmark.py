@@ -279,7 +279,8 @@ def run(size: str) -> dict:
         wall = time.perf_counter() - start
         costs = w.tracking_cost_batch(gains, sc, t_final=t_final, dt=dt)
         ref = np.stack([np.asarray(costs.error), np.asarray(costs.torque)])
-        agree = float(np.max(np.abs(final[7:9] - ref) / np.abs(ref)))
+        healthy = ~np.asarray(costs.diverged)  # JAX freezes a diverged rollout; NumPy does not
+        agree = float(np.max(np.abs(final[7:9] - ref)[:, healthy] / np.abs(ref)[:, healthy]))
         jax_rate = next(
             r["steps_per_s"] for r in forward if r["dtype"] == "float64" and r["batch"] == batch
         )
@@ -288,6 +289,7 @@ def run(size: str) -> dict:
                 "batch": batch,
                 "steps_per_s": batch * n_steps / wall,
                 "jax_over_numpy": jax_rate / (batch * n_steps / wall),
+                "compared": int(healthy.sum()),
                 "max_rel_diff_vs_jax": agree,
                 "agrees": agree < AGREEMENT,
             }

@@ -4,9 +4,10 @@ What a user would write instead of wmrjax: the paper plant (kinematics (5),
 dynamics (12) with the corrected Q) and the robust controller (15) + (19) with
 the adaptive terms, smooth boundary layers and the C¹ dead zone, as batch-
 vectorised NumPy arrays (one entry per scenario), v̇_c derived by hand (no
-autodiff), and a Python loop over RK4 steps. It shares no code with wmrjax:
-agreeing with it is an independent check of the simulator. No divergence
-handling: run it on scenarios that stay healthy.
+autodiff), and a Python loop over RK4 steps; slip windows with smooth edges
+(smoothsteps over the ramp). It shares no code with wmrjax: agreeing with it is
+an independent check of the simulator. No divergence handling: compare it on
+scenarios that stay healthy.
 """
 
 import numpy as np
@@ -35,6 +36,14 @@ def _mass(p, who):
     return m11 + p[f"{who}_i_w"], m_g * (r**2 / 4 - a**2 * r**2 / (4 * b**2)) - yaw
 
 
+def _edge(elapsed, ramp):
+    """A smoothstep from 0 to 1 over `ramp` s (a step where ramp = 0), and its rate in 1/s."""
+    width = np.where(ramp > 0, ramp, 1.0)
+    u = np.clip(elapsed, 0.0, width) / width
+    value = np.where(ramp > 0, u**2 * (3 - 2 * u), (elapsed > 0).astype(float))
+    return value, np.where(ramp > 0, 6 * u * (1 - u) / width, 0.0)
+
+
 def _dead_zone(sq, width):
     norm = np.sqrt(sq)
     u = np.clip(norm / width - 1.0, 0.0, 1.0)
@@ -46,10 +55,13 @@ def derivative(t, y, p, gains):
     x, yy, th, wr, wl, gam, yh = y[:7]
     lam1, lam2, k1, k2, h, psi, vs, kappa = gains
     # time-only signals
-    on = (t > p["slip_t_on"]) & (t < p["slip_t_off"])
+    rise, rise_d = _edge(t - p["slip_t_on"], p["slip_ramp"])
+    fall, fall_d = _edge(p["slip_t_off"] - t, p["slip_ramp"])
+    window, window_d = (rise * fall)[:, None], (rise_d * fall - rise * fall_d)[:, None]
     sarg = p["slip_freq"] * t + p["slip_phase"]
-    slip_v = np.where(on[:, None], p["slip_bias"] + p["slip_amp"] * np.sin(sarg), 0.0)
-    slip_a = np.where(on[:, None], p["slip_amp"] * p["slip_freq"] * np.cos(sarg), 0.0)
+    base = p["slip_bias"] + p["slip_amp"] * np.sin(sarg)
+    slip_v = window * base
+    slip_a = window_d * base + window * p["slip_amp"] * p["slip_freq"] * np.cos(sarg)
     dist = p["dist_bias"] + p["dist_amp"] * np.sin(p["dist_freq"] * t + p["dist_phase"])
     targ = p["target_freq"] * t + p["target_phase"]
     tsin, tcos = np.sin(targ), np.cos(targ)

@@ -1,4 +1,4 @@
-"""The RK4 rollout against scipy's DOP853 on a smooth scenario."""
+"""The RK4 rollout against scipy's DOP853 on a smooth scenario, and against the NumPy model."""
 
 import jax
 import jax.numpy as jnp
@@ -6,6 +6,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import wmrjax as w
+from experiments import numpy_model
+from tuning.params import to_vector
 from wmrjax.control import AdaptiveGains
 from wmrjax.plant import plant_rates
 from wmrjax.robust import control
@@ -57,3 +59,23 @@ def test_rk4_rollout_matches_dop853():
     np.testing.assert_allclose(tr.pose[-1], ref[:3], atol=1e-6)
     np.testing.assert_allclose(tr.wheel_speed[-1], ref[3:5], atol=1e-6)
     np.testing.assert_allclose([tr.gamma_hat[-1], tr.y_hat[-1]], ref[5:7], atol=1e-6)
+
+
+def test_numpy_model_gives_the_same_costs_on_slip_windows_that_stop():
+    """The benchmark's hand-written baseline: same RK4 steps, so the same numbers to 1e-8.
+
+    Drawn scenarios (curved targets, headings, model mismatch) with slip windows that
+    start at 1 s and stop inside the horizon, with a hard and two smooth edges.
+    """
+    batch = w.sample_scenarios(jax.random.PRNGKey(3), 3)
+    slip = batch.slip._replace(
+        t_on=jnp.full(3, 1.0), t_off=jnp.array([2.5, 3.5, 4.0]), ramp=jnp.array([0.0, 0.3, 0.5])
+    )
+    batch = batch._replace(slip=slip)
+    dt, t_final = 1e-3, 5.0
+    costs = w.tracking_cost_batch(w.Gains.paper(), batch, dt=dt, t_final=t_final)
+    assert not np.any(costs.diverged)
+    gains = np.exp(np.asarray(to_vector(w.Gains.paper())))
+    final = numpy_model.rollout(numpy_model.scenario_arrays(batch), gains, dt, round(t_final / dt))
+    np.testing.assert_allclose(final[7], costs.error, rtol=1e-8)
+    np.testing.assert_allclose(final[8], costs.torque, rtol=1e-8)
