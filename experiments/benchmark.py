@@ -91,9 +91,10 @@ def _step_flops(w, jax, jnp, gains, scenario, dt) -> float:
     """XLA's FLOP count of one RK4 step of the closed loop, one scenario."""
     from wmrjax.integrators import rk4
     from wmrjax.rollout import CONTROLLERS, LoopState, closed_loop
+    from wmrjax.saturation import hard_saturation
     from wmrjax.signals import signals_at
 
-    step = rk4(closed_loop(CONTROLLERS["robust"], w.plant_rates), dt)
+    step = rk4(closed_loop(CONTROLLERS["robust"], w.plant_rates, hard_saturation), dt)
     zero = jnp.zeros(())
     y0 = LoopState(scenario.pose0, jnp.zeros(2), w.AdaptiveGains.zeros(), zero, zero, zero)
 

@@ -67,3 +67,17 @@ def test_quick_benchmark_fields_and_agreement(tmp_path):
     assert grads["reverse_vs_forward_mode_max_rel"] < 1e-8
     assert grads["float32_loss_rel_diff"] < 1e-3
     assert result["flops"]["per_step_per_scenario"] > 100
+
+
+@pytest.mark.slow
+def test_plant_cost_quick_measures_every_variant(tmp_path):
+    from experiments import plant_cost
+
+    out = tmp_path / "cost.json"
+    result = plant_cost.main(["--quick", "--out", str(out)])
+    assert json.loads(out.read_text()) == result
+    assert list(result["variants"]) == list(plant_cost.VARIANTS)
+    reference = result["variants"]["paper"]
+    assert reference["forward_ratio"] == 1.0 and reference["gradient_ratio"] == 1.0
+    for row in result["variants"].values():
+        assert row["forward_s"] > 0 and row["gradient_s"] > 0

@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import wmrjax as w  # noqa: E402
-from experiments import paper_figures, paper_scenario, sweep  # noqa: E402
+from experiments import paper_figures, paper_scenario, plant_fidelity, sweep  # noqa: E402
 
 NOTEBOOKS = Path(__file__).parent.parent / "experiments" / "notebooks"
 
@@ -75,6 +75,21 @@ def test_sweep_quick_grids_and_heatmaps(tmp_path):
     # no slip at all (first column): FL survives; the paper's slips and more break it
     fl_diverged = np.array(slip["fl"]["diverged"])
     assert not fl_diverged[:, 0].any() and fl_diverged[0, 1:].all()
+
+
+def test_plant_fidelity_quick_table_and_figure(tmp_path):
+    w.Gains.paper().save(tmp_path / "tuned.json")
+    argv = ["--quick", "--tuned-on-paper", str(tmp_path / "tuned.json"), "--out", str(tmp_path)]
+    report = plant_fidelity.main([*argv, "--no-compile-cache"])
+    assert (tmp_path / "fidelity.png").stat().st_size > 0
+    assert json.loads((tmp_path / "fidelity.json").read_text())["rows"] == report["rows"]
+    cases = {(r["case"], r["scenarios"], r["plant"]): r for r in report["rows"]}
+    assert len(cases) == 3 * 2 * 2  # robust, FL, tuned on paper × paper, held-out × both plants
+    robust = [cases[("robust Gains.paper()", "paper", p)] for p in plant_fidelity.PLANTS]
+    assert all(r["diverged"] == 0 for r in robust)
+    assert robust[0]["whole_error_m2s"] != robust[1]["whole_error_m2s"]  # the slip terms differ
+    same = cases[("robust tuned on paper", "paper", "lagrangian")]  # the same gains, so
+    assert same["whole_error_m2s"] == robust[1]["whole_error_m2s"]  # the same rollout
 
 
 @pytest.mark.parametrize("name", ["quickstart", "slip_robustness", "scenario_gradients"])

@@ -8,8 +8,8 @@ import pytest
 import wmrjax as w
 from tuning.objective import (
     Floors,
-    Horizon,
     Objective,
+    RolloutSettings,
     Weights,
     batch_costs,
     batch_loss,
@@ -30,7 +30,7 @@ def pair():
     g0 = w.Gains.paper()
     g1 = g0._replace(lam=g0.lam * 1.3, k=g0.k * 0.8, varsigma=g0.varsigma * 1.2)
     costs = {
-        name: batch_costs(g, scenarios, COST, Horizon(DT, T))
+        name: batch_costs(g, scenarios, COST, RolloutSettings(DT, T))
         for name, g in (("g0", g0), ("g1", g1))
     }
     trajs = {
@@ -94,7 +94,7 @@ def test_floors_and_divergence():
     )
     batch = w.stack_scenarios([no_slip, singular])
     cost = w.CostConfig(error_start=1.5, settle=1.5)
-    costs = batch_costs(g, batch, cost, Horizon(DT, T))
+    costs = batch_costs(g, batch, cost, RolloutSettings(DT, T))
     floors = Floors(error=1.0)
     terms = normalised_terms(costs, costs, T, floors)
     assert float(costs.error[0]) < 1.0  # below the floor: compared with the floor, not itself
@@ -122,7 +122,7 @@ def test_batch_objective_mixes_the_mean_and_the_worst():
 
 def test_objective_gradient_is_finite_and_moves_every_gain(pair):
     scenarios, g1, costs, _ = pair
-    objective = Objective(COST, Horizon(DT, T), Weights(), Floors())
+    objective = Objective(COST, RolloutSettings(DT, T), Weights(), Floors())
 
     def loss(theta):
         return batch_loss(theta, scenarios, costs["g0"], objective)[0]

@@ -12,6 +12,7 @@ from wmrjax.control import AdaptiveGains
 from wmrjax.plant import plant_rates
 from wmrjax.robust import control
 from wmrjax.rollout import LoopState, closed_loop
+from wmrjax.saturation import hard_saturation
 from wmrjax.signals import signals_at
 
 
@@ -33,7 +34,7 @@ def test_rk4_rollout_matches_dop853():
     gains, sc, t_final = w.Gains.paper(), _smooth_scenario(), 5.0
     tr = w.simulate(gains, sc, t_final=t_final)
     assert not tr.diverged
-    f = closed_loop(control, plant_rates)
+    f = closed_loop(control, plant_rates, hard_saturation)
     args = (gains, sc, w.CostConfig())
 
     def unpack(y):

@@ -14,7 +14,7 @@ from experiments import pareto
 from tuning import harness, optimize
 from tuning.evaluation import METRICS, named_scenarios
 from tuning.gradient import loss_and_grad
-from tuning.objective import Batch, Floors, Horizon, Objective, Weights, batch_costs
+from tuning.objective import Batch, Floors, Objective, RolloutSettings, Weights, batch_costs
 from tuning.params import to_vector
 from wmrjax import CostConfig, Gains, sample_scenarios
 
@@ -126,7 +126,9 @@ def test_resume_ends_with_the_same_gains(tmp_path, monkeypatch):
 
 def test_cmaes_smoke_with_a_config_file(tmp_path):
     config = tmp_path / "run.json"
-    config.write_text(json.dumps({"t_final": 1.5, "ranges": {"long_amp": [0.1, 0.2]}}))
+    config.write_text(
+        json.dumps({"t_final": 1.5, "torque_limit": 30.0, "ranges": {"long_amp": [0.1, 0.2]}})
+    )
     result = optimize.main(
         [
             "--config",
@@ -148,12 +150,15 @@ def test_cmaes_smoke_with_a_config_file(tmp_path):
     saved = json.loads((tmp_path / "cma" / "config.json").read_text())
     assert saved["t_final"] == 2.5  # the command line overrides the file
     assert saved["ranges"]["long_amp"] == [0.1, 0.2] and saved["ranges"]["t_on"] == [1.0, 4.0]
+    assert result["torque_limit"] == 30.0 and result["adaptation"] == "conditional"
+    per_scenario = run["report"]["per_scenario"]  # the report is measured under the limit
+    assert max(row["peak_torque"]["after"] for row in per_scenario.values()) <= 30.0
 
 
 def test_forward_and_reverse_gradients_agree():
     scenarios = sample_scenarios(jax.random.PRNGKey(5), 2)
     theta = to_vector(Gains.paper()) + 0.1  # away from the reference: every term moves
-    horizon, cost = Horizon(1e-3, 2.5), CostConfig(error_start=1.0, settle=1.5)
+    horizon, cost = RolloutSettings(1e-3, 2.5), CostConfig(error_start=1.0, settle=1.5)
     objective = Objective(cost, horizon, Weights(), Floors())
     batch = Batch(scenarios, batch_costs(Gains.paper(), scenarios, cost, horizon))
     (v_rev, _), g_rev = jax.jit(loss_and_grad(objective, "rev"))(theta, batch)
@@ -208,6 +213,7 @@ def _write(path, text):
             "must start at >= 0",
         ),
         (lambda d: ["--config", _write(d / "c.json", '{"method": "sgd"}')], "must be one of"),
+        (lambda d: ["--torque-limit", "0"], "--torque-limit must be > 0"),
     ],
 )
 def test_bad_arguments_are_one_error_line_and_status_2(tmp_path, capsys, make_args, message):
@@ -236,3 +242,27 @@ def test_a_small_run_improves_every_heldout_metric(tmp_path):
     changes = {m: v["change"] for m, v in report["average"].items()}
     assert all(change < 0 for change in changes.values()), changes
     assert report["diverged"]["after"] == 0
+
+
+def test_report_and_dt_check_survive_metrics_undefined_on_every_scenario():
+    from tuning.evaluation import compare
+    from tuning.run import _dt_check
+
+    def metrics(scale):  # two scenarios that both diverged before the settled window
+        row = {m: np.array([1.0, 2.0]) * scale for m in METRICS}
+        row["max_error_settled"] = np.array([np.nan, np.nan])
+        row["tracking_error"] = np.zeros(2)  # and before the tracking window
+        row["diverged"] = np.array([True, True])
+        return row
+
+    coarse = compare(["a", "b"], metrics(1.0), metrics(1.0))["average"]
+    fine = compare(["a", "b"], metrics(1.0), metrics(1.01))["average"]
+    assert np.isnan(coarse["max_error_settled"]["after"])
+    assert np.isnan(coarse["tracking_error"]["change"])  # 0 before: no relative change
+    check = _dt_check(coarse, fine)
+    assert np.isnan(check["relative_change"]["max_error_settled"])
+    assert check["relative_change"]["tracking_error"] == 0.0
+    assert check["worst"] in METRICS and check["relative_change"][check["worst"]] == pytest.approx(
+        0.01
+    )
+    assert not check["artefact"]

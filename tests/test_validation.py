@@ -66,6 +66,31 @@ def test_unknown_controller_and_bad_cost():
         w.tracking_cost(w.Gains.paper(), w.paper_scenario(), w.CostConfig(effort_weight=-1.0))
 
 
+@pytest.mark.parametrize(
+    ("option", "value"),
+    [("adaptation", "frozen"), ("plant", "printed"), ("saturation", "tanh")],
+)
+def test_unknown_options_name_the_choices(option, value):
+    for fn in (w.simulate, w.tracking_cost_batch):
+        scenario = w.paper_scenario()
+        if fn is w.tracking_cost_batch:
+            scenario = w.stack_scenarios([scenario])
+        with pytest.raises(ValueError, match=f"{option} must be one of"):
+            fn(w.Gains.paper(), scenario, t_final=0.01, **{option: value})
+
+
+def test_torque_limits_may_be_infinite_but_not_zero_or_nan():
+    base = w.paper_scenario()
+    assert math.isinf(base.robot.torque_limit)  # the default: no limit, accepted
+    for bad, message in ((0.0, "must be positive"), (-5.0, "must be positive"), (math.nan, "NaN")):
+        with pytest.raises(ValueError, match=f"scenario.robot.torque_limit (contains )?{message}"):
+            w.simulate(w.Gains.paper(), w.torque_limited(base, limit=bad), t_final=0.01)
+    with pytest.raises(ValueError, match="scenario.estimate.torque_limit contains inf"):
+        w.simulate(
+            w.Gains.paper(), w.torque_limited(base, limit=1.0, model_limit=-math.inf), t_final=0.01
+        )
+
+
 def test_gains_json_roundtrip(tmp_path):
     path = tmp_path / "gains.json"
     w.Gains.paper().save(path)

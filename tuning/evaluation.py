@@ -1,12 +1,13 @@
 """Held-out evaluation: what users measure, per scenario, for the initial and tuned gains."""
 
 import functools
+import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tuning.objective import Objective, batch_costs, objective_value
+from tuning.objective import Objective, RolloutSettings, batch_costs, objective_value
 from tuning.params import to_gains
 from wmrjax import (
     Costs,
@@ -76,17 +77,17 @@ def heldout_set(seed: int, n: int, ranges: SampleRanges) -> tuple[list[str], Sce
     return names, batch
 
 
-@functools.partial(jax.jit, static_argnames=("horizon", "controller"))
-def _costs(gains, scenarios, cost, horizon, controller):
-    return batch_costs(gains, scenarios, cost, horizon, controller)
+@functools.partial(jax.jit, static_argnames=("settings", "controller"))
+def _costs(gains, scenarios, cost, settings, controller):
+    return batch_costs(gains, scenarios, cost, settings, controller)
 
 
 def costs_of(
-    gains: Gains, scenarios: Scenario, objective: Objective, horizon=None, controller="robust"
+    gains: Gains, scenarios: Scenario, objective: Objective, settings=None, controller="robust"
 ) -> Costs:
-    """Per-scenario `Costs` of a batch as NumPy arrays; horizon: default the objective's."""
-    horizon = objective.horizon if horizon is None else horizon
-    return jax.tree.map(np.asarray, _costs(gains, scenarios, objective.cost, horizon, controller))
+    """Per-scenario `Costs` of a batch as NumPy arrays; settings: default the objective's."""
+    settings = objective.settings if settings is None else settings
+    return jax.tree.map(np.asarray, _costs(gains, scenarios, objective.cost, settings, controller))
 
 
 def user_metrics(costs: Costs) -> dict[str, np.ndarray]:
@@ -146,12 +147,16 @@ def compare(names: list[str], before: dict, after: dict) -> dict:
     for m in METRICS:
         b, a = np.asarray(before[m]), np.asarray(after[m])
         both = np.isfinite(b) & np.isfinite(a)
+        if not both.any():  # every scenario diverged before the metric's window
+            average[m] = {"before": math.nan, "after": math.nan, "change": math.nan}
+            continue
         mean_b, mean_a = float(b[both].mean()), float(a[both].mean())
-        average[m] = {"before": mean_b, "after": mean_a, "change": mean_a / mean_b - 1}
+        change = mean_a / mean_b - 1 if mean_b else math.nan
+        average[m] = {"before": mean_b, "after": mean_a, "change": change}
     diverged = {k: int(np.sum(v["diverged"])) for k, v in (("before", before), ("after", after))}
     return {"average": average, "diverged": diverged, "per_scenario": per_scenario}
 
 
-def paper_run(gains: Gains, dt: float, t_final: float = 20.0):
-    """The recorded paper scenario with the robust controller, for the tracking plot."""
-    return simulate(gains, paper_scenario(), dt=dt, t_final=t_final)
+def paper_run(gains: Gains, scenario: Scenario, settings: RolloutSettings):
+    """The recorded rollout of the robust controller on one scenario, for the tracking plot."""
+    return simulate(gains, scenario, **settings._asdict())

@@ -20,11 +20,14 @@ from wmrjax import CostConfig, Costs, Gains, Scenario, tracking_cost_batch
 from wmrjax.layers import safe_sqrt
 
 
-class Horizon(NamedTuple):
-    """Static settings of every rollout of a run."""
+class RolloutSettings(NamedTuple):
+    """Static settings of every rollout of a run (the options of `wmrjax.tracking_cost`)."""
 
     dt: float  # s
     t_final: float  # s
+    adaptation: str = "paper"  # the robust controller's adaptive laws
+    saturation: str = "hard"  # how a torque limit clips the torque
+    plant: str = "paper"  # the robot's dynamics
 
 
 class Weights(NamedTuple):
@@ -137,13 +140,11 @@ def batch_costs(
     gains: Gains,
     scenarios: Scenario,
     cost: CostConfig,
-    horizon: Horizon,
+    settings: RolloutSettings,
     controller: str = "robust",
 ) -> Costs:
     """Per-scenario `Costs` (leading axis = batch), the batch split over all devices."""
-    return tracking_cost_batch(
-        gains, scenarios, cost, controller=controller, dt=horizon.dt, t_final=horizon.t_final
-    )
+    return tracking_cost_batch(gains, scenarios, cost, controller=controller, **settings._asdict())
 
 
 class Batch(NamedTuple):
@@ -157,14 +158,14 @@ class Objective(NamedTuple):
     """What the tuners minimise, with everything it needs but the gains and the batch."""
 
     cost: CostConfig
-    horizon: Horizon
+    settings: RolloutSettings
     weights: Weights
     floors: Floors
 
 
 def objective_value(costs: Costs, reference: Costs, objective: Objective):
     """(batch objective, per-scenario Terms) of a batch's `Costs` against its reference."""
-    terms = normalised_terms(costs, reference, objective.horizon.t_final, objective.floors)
+    terms = normalised_terms(costs, reference, objective.settings.t_final, objective.floors)
     return batch_objective(scenario_scores(terms, objective.weights), objective.weights), terms
 
 
@@ -173,6 +174,6 @@ def batch_loss(theta: Array, scenarios: Scenario, reference: Costs, objective: O
 
     reference: the initial gains' `Costs` on the same scenarios.
     """
-    costs = batch_costs(to_gains(theta), scenarios, objective.cost, objective.horizon)
+    costs = batch_costs(to_gains(theta), scenarios, objective.cost, objective.settings)
     loss, terms = objective_value(costs, reference, objective)
     return loss, (terms, costs)

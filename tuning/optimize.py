@@ -70,6 +70,10 @@ DEFAULTS = dict(
     ranges=None,  # the scenario distribution, wmrjax.SampleRanges fields (config file only)
     t_final=20.0,  # s: horizon of training and held-out rollouts (the paper's)
     dt=1e-3,  # s: RK4 step
+    torque_limit=None,  # N·m per wheel on the true robot and the model; None: no limit
+    adaptation=None,  # robust adaptive laws; None: "conditional" under a torque limit, else "paper"
+    saturation="hard",  # how the torque limit clips: "hard" (exact) or "smooth" (wmrjax.saturation)
+    plant="paper",  # the dynamics: the paper's (12) or "lagrangian" (from the kinetic energy)
     fixed_batch=False,  # True: the same training batch every step
     grad_mode="fwd",  # forward mode, 8 tangents: no memory for the horizon; at this batch, with
     # whole loops as one kernel (wmrjax.devices.configure_cpu), 0.21 s a step against 2.6-19.6 s
@@ -203,6 +207,36 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--dt", type=float, default=d["dt"], help="s; RK4 step (default: %(default)s)")
     p.add_argument(
+        "--torque-limit",
+        type=float,
+        default=d["torque_limit"],
+        metavar="N_M",
+        help="N·m per wheel: the motors of the true robot and of the controller's model "
+        "saturate here, in training and in the held-out report (default: no limit)",
+    )
+    p.add_argument(
+        "--adaptation",
+        choices=["paper", "conditional"],
+        default=d["adaptation"],
+        help="the robust controller's adaptive laws: the paper's, or frozen while the torque "
+        "saturates (anti-windup, wmrjax.robust) (default: conditional with --torque-limit, "
+        "else paper)",
+    )
+    p.add_argument(
+        "--plant",
+        choices=["paper", "lagrangian"],
+        default=d["plant"],
+        help="the robot's dynamics in training and evaluation: the paper's (12), or derived "
+        "from the kinetic energy (wmrjax.lagrangian) (default: %(default)s)",
+    )
+    p.add_argument(
+        "--saturation",
+        choices=["hard", "smooth"],
+        default=d["saturation"],
+        help="how the torque limit clips: exactly, or smoothly so that gradients pass "
+        "saturated stretches (wmrjax.saturation) (default: %(default)s)",
+    )
+    p.add_argument(
         "--fixed-batch",
         action="store_true",
         default=d["fixed_batch"],
@@ -319,6 +353,10 @@ def _check_args(parser: argparse.ArgumentParser, args) -> None:
         parser.error(f"--error-start {args.error_start} must be before --t-final {args.t_final}")
     if args.settle is None:
         args.settle = min(10.0, args.t_final / 2)
+    if args.torque_limit is not None and not args.torque_limit > 0:
+        parser.error(f"--torque-limit must be > 0 N·m, got {args.torque_limit}")
+    if args.adaptation is None:
+        args.adaptation = "paper" if args.torque_limit is None else "conditional"
     if not 0 <= args.settle < args.t_final:
         parser.error(f"--settle {args.settle} must be in [0, --t-final {args.t_final})")
 

@@ -1,5 +1,6 @@
 """One tuning run end to end: set up, tune, evaluate, check at dt/4, write outputs."""
 
+import math
 import time
 from pathlib import Path
 
@@ -24,8 +25,8 @@ from tuning.harness import run
 from tuning.objective import (
     Batch,
     Floors,
-    Horizon,
     Objective,
+    RolloutSettings,
     Weights,
     batch_costs,
     batch_loss,
@@ -38,7 +39,15 @@ from tuning.outputs import (
     write_json,
 )
 from tuning.params import Bounds, project, to_gains, to_vector
-from wmrjax import CostConfig, Gains, SampleRanges, sample_scenarios
+from wmrjax import (
+    CostConfig,
+    Gains,
+    SampleRanges,
+    Scenario,
+    paper_scenario,
+    sample_scenarios,
+    torque_limited,
+)
 from wmrjax.devices import replicate
 
 DT_CHECK_TOLERANCE = 0.02  # relative change of an average metric at dt/4 that flags an artefact
@@ -51,7 +60,15 @@ def objective_of(args) -> Objective:
         error_start=args.error_start, barrier_width=args.barrier_width, settle=args.settle
     )
     weights = Weights(**{name: getattr(args, f"weight_{name}") for name in Weights._fields})
-    return Objective(cost, Horizon(args.dt, args.t_final), weights, Floors())
+    settings = RolloutSettings(args.dt, args.t_final, args.adaptation, args.saturation, args.plant)
+    return Objective(cost, settings, weights, Floors())
+
+
+def limited(args, scenarios: Scenario) -> Scenario:
+    """The scenarios with the run's --torque-limit on the true robot and the model, if any."""
+    if args.torque_limit is None:
+        return scenarios
+    return torque_limited(scenarios, limit=args.torque_limit)
 
 
 def _methods(args, objective, bounds):
@@ -96,10 +113,11 @@ def _training_batches(args, ranges: SampleRanges, gains0: Gains, objective: Obje
     """train_batch(iteration) -> `Batch`: a draw without replacement from a fixed pool of
     `pool_size` scenarios whose reference costs are computed once."""
     key = jax.random.PRNGKey(args.seed)
-    pool = sample_scenarios(key, args.pool_size, ranges)
+    pool = limited(args, sample_scenarios(key, args.pool_size, ranges))
     # gains0 closed over (a compile-time constant): passed as an argument, as `costs_of`
     # does, it changes the last bits of the references, and the tuned gains with them
-    reference = jax.jit(lambda sc: batch_costs(gains0, sc, objective.cost, objective.horizon))(pool)
+    cost, settings = objective.cost, objective.settings
+    reference = jax.jit(lambda sc: batch_costs(gains0, sc, cost, settings))(pool)
 
     def train_batch(iteration):
         draw = 0 if args.fixed_batch else iteration + 1
@@ -132,14 +150,23 @@ def _format_scenarios(report: dict) -> str:
     return "\n".join(lines)
 
 
+def _relative_change(fine: float, coarse: float) -> float:
+    """|fine/coarse - 1|; 0 when both are 0, inf when only coarse is, NaN if either is."""
+    if coarse == 0:
+        return 0.0 if fine == 0 else math.inf
+    return abs(fine / coarse - 1)
+
+
 def _dt_check(coarse: dict, fine: dict) -> dict:
-    """Relative change of each average metric of the tuned gains from dt to dt/4."""
-    change = {m: abs(fine[m]["after"] / coarse[m]["after"] - 1) for m in METRICS}
-    worst = max(change, key=change.get)
+    """Relative change of each average metric of the tuned gains from dt to dt/4
+    (NaN for a metric undefined on every scenario, e.g. when all diverged)."""
+    change = {m: _relative_change(fine[m]["after"], coarse[m]["after"]) for m in METRICS}
+    defined = {m: c for m, c in change.items() if not math.isnan(c)}
+    worst = max(defined, key=defined.get) if defined else None
     return {
         "relative_change": change,
         "worst": worst,
-        "artefact": bool(change[worst] > DT_CHECK_TOLERANCE),
+        "artefact": bool(worst is not None and change[worst] > DT_CHECK_TOLERANCE),
     }
 
 
@@ -153,6 +180,7 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
     heldout_seed = args.seed + 1000 if args.heldout_seed is None else args.heldout_seed
     ranges = SampleRanges(**{k: tuple(v) for k, v in args.ranges.items()})
     names, heldout = heldout_set(heldout_seed, args.heldout_size, ranges)
+    heldout = limited(args, heldout)
     reference = costs_of(gains0, heldout, objective)
     train_batch = _training_batches(args, ranges, gains0, objective)
 
@@ -185,16 +213,17 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
         )
         histories[method.name], finals[method.name] = history, theta
 
-    fine_horizon = Horizon(args.dt / 4, args.t_final)
-    fine_before = user_metrics(costs_of(gains0, heldout, objective, fine_horizon))
+    fine_settings = objective.settings._replace(dt=args.dt / 4)
+    fine_before = user_metrics(costs_of(gains0, heldout, objective, fine_settings))
     fl_before = user_metrics(costs_of(gains0, heldout, objective, controller="fl"))
-    paper_before = paper_run(gains0, args.dt, args.t_final) if args.plots else None
+    paper = limited(args, paper_scenario())
+    paper_before = paper_run(gains0, paper, objective.settings) if args.plots else None
     results = {}
     for name, theta in finals.items():
         gains = to_gains(theta)
         after = heldout_eval(theta)
         report = compare(names, before["per_scenario"], after["per_scenario"])
-        fine_after = user_metrics(costs_of(gains, heldout, objective, fine_horizon))
+        fine_after = user_metrics(costs_of(gains, heldout, objective, fine_settings))
         fine_report = compare(names, fine_before, fine_after)
         check = _dt_check(report["average"], fine_report["average"])
         results[name] = {
@@ -216,7 +245,7 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
             plot_paper_tracking(
                 out / f"paper_tracking_{name}.png",
                 paper_before,
-                paper_run(gains, args.dt, args.t_final),
+                paper_run(gains, paper, objective.settings),
             )
             plot_metric_changes(out / f"metric_changes_{name}.png", fine_report, METRICS)
         print(
@@ -227,10 +256,8 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
         print(_format_scenarios(fine_report))
         worst = check["worst"]
         verdict = "WARNING: an integration artefact" if check["artefact"] else "ok"
-        print(
-            f"[{name}] dt/4 check: the averages move by at most "
-            f"{100 * check['relative_change'][worst]:.2f} % ({worst}): {verdict}"
-        )
+        moved = f"{100 * check['relative_change'][worst]:.2f} % ({worst})" if worst else "n/a"
+        print(f"[{name}] dt/4 check: the averages move by at most {moved}: {verdict}")
 
     comparison = None
     if len(finals) == 2:
@@ -258,6 +285,9 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
         "versions": {**versions, "jaxlib": jaxlib.__version__, "optax": optax.__version__},
         "x64": bool(jax.config.jax_enable_x64),
         "seed": args.seed,
+        "torque_limit": args.torque_limit,
+        "adaptation": args.adaptation,
+        "plant": args.plant,
         "heldout_seed": heldout_seed,
         "backend": jax.default_backend(),
     }

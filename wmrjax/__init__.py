@@ -6,8 +6,9 @@ from wmrjax.costs import CostConfig, Costs
 from wmrjax.divergence import DivergenceLimits, Reason
 from wmrjax.gains import Gains
 from wmrjax.metrics import Metrics, trajectory_metrics
-from wmrjax.plant import plant_derivative, plant_rates
-from wmrjax.presets import figure_eight, heavier_robot, slip_window
+from wmrjax.plant import plant_rates
+from wmrjax.plants import plant_derivative
+from wmrjax.presets import figure_eight, heavier_robot, slip_window, torque_limited
 from wmrjax.robot import RobotParams, coriolis_matrix, mass_matrix
 from wmrjax.rollout import (
     Trajectory,
@@ -64,6 +65,7 @@ __all__ = [
     "simulate_batch",
     "slip_window",
     "stack_scenarios",
+    "torque_limited",
     "tracking_cost",
     "tracking_cost_batch",
     "trajectory_metrics",

@@ -5,8 +5,7 @@ from jax import Array
 
 from wmrjax.fusion import materialize
 from wmrjax.robot import RobotParams, coriolis_force, mass_solve, slip_force
-from wmrjax.scenario import Scenario
-from wmrjax.signals import Signals, signals_at
+from wmrjax.signals import Signals
 
 
 def heading(theta: Array, anchor: Array) -> tuple[Array, Array]:
@@ -48,10 +47,3 @@ def plant_rates(
         - slip_force(robot, wheel_speed, signals.slip_vel, signals.slip_acc, pose_dot[2])
     )
     return pose_dot, mass_solve(robot, net)
-
-
-def plant_derivative(
-    t: Array, pose: Array, wheel_speed: Array, torque: Array, scenario: Scenario
-) -> tuple[Array, Array]:
-    """`plant_rates` of the true robot `scenario.robot` at time t (s)."""
-    return plant_rates(signals_at(scenario, t), pose, wheel_speed, torque, scenario.robot)

@@ -1,4 +1,5 @@
-"""Ready-made variations of a scenario: a figure-eight target, a slip window, a heavier robot.
+"""Ready-made variations of a scenario: a figure-eight target, a slip window, a heavier
+robot, motor torque limits.
 
 Each takes a base scenario (default: `paper_scenario()`) and returns a new one;
 all are plain functions of numbers, so they compose, and `jax.vmap` over one
@@ -78,3 +79,22 @@ def heavier_robot(scenario: Scenario | None = None, *, factor: float = 1.5) -> S
     """
     base = _base(scenario)
     return base._replace(robot=base.robot.scaled_inertia(factor))
+
+
+def torque_limited(
+    scenario: Scenario | None = None, *, limit: float, model_limit: float | None = None
+) -> Scenario:
+    """The base scenario (or batch) with motors limited to ±limit N·m per wheel.
+
+    model_limit: the limit the controller's model believes in (default: the
+    true one); +inf is no limit. Works on a batch: every scenario gets the limits.
+    """
+    base = _base(scenario)
+    model_limit = limit if model_limit is None else model_limit
+
+    def with_limit(robot, value):
+        return robot._replace(torque_limit=jnp.full_like(robot.m_g, value))
+
+    return base._replace(
+        robot=with_limit(base.robot, limit), estimate=with_limit(base.estimate, model_limit)
+    )

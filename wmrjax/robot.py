@@ -1,5 +1,6 @@
 """Robot parameters (Table 1) and the matrices of the wheel dynamics (12)."""
 
+import math
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -23,6 +24,10 @@ class RobotParams(NamedTuple):
         i_d: inertia of one wheel about a diameter, kg·m².
         b: half the axle length, m.
         r: wheel radius, m.
+        torque_limit: N·m, the most torque each wheel's motor gives, |τ_R|, |τ_L| ≤ it
+            (+inf, the default: no limit). The plant gets the torque saturated to
+            the true robot's limit (`wmrjax.saturation`); a controller that knows
+            its motors uses its model's (`scenario.estimate`).
     """
 
     m_g: float = 10.0
@@ -34,6 +39,7 @@ class RobotParams(NamedTuple):
     i_d: float = 0.05
     b: float = 0.25
     r: float = 0.05
+    torque_limit: float = math.inf
 
     def scaled_inertia(self, factor: float) -> "RobotParams":
         """The same robot with masses and inertias multiplied by ``factor``.

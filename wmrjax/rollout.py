@@ -14,6 +14,10 @@ The time of divergence is placed between the two steps by interpolating the
 margin to the limit crossed, so that it, and the penalty, have gradients.
 The frozen branch steps a dummy copy of the initial state, so no NaN or inf
 from the diverged state can reach a gradient.
+
+The plant gets the controller's torque saturated to the true robot's
+`RobotParams.torque_limit` (`wmrjax.saturation`); the costs count that applied
+torque, and a `Trajectory` records both.
 """
 
 import functools
@@ -32,8 +36,9 @@ from wmrjax.fusion import materialize
 from wmrjax.gains import Gains
 from wmrjax.integrators import rk4
 from wmrjax.layers import LAYERS
-from wmrjax.plant import plant_rates
+from wmrjax.plants import PLANTS
 from wmrjax.robot import RobotParams
+from wmrjax.saturation import SATURATIONS
 from wmrjax.scenario import Scenario
 from wmrjax.signals import Signals, rk4_node_signals, signals_at
 from wmrjax.validation import check_call
@@ -42,11 +47,11 @@ BLOCK_STEPS = 100  # steps whose time-only signals are evaluated together (and r
 CONTROLLERS = {"robust": robust.control, "fl": feedback_linearization.control}
 
 
-def control_law(controller: str, layers: str):
-    """The controller function of a name, with the robust terms' boundary-layer variant."""
+def control_law(controller: str, layers: str, adaptation: str):
+    """The controller function of a name, with the robust terms' layers and adaptive laws."""
     if controller == "robust":
-        return functools.partial(robust.control, layers=LAYERS[layers])
-    return CONTROLLERS[controller]  # FL has no robust term: the layers do not enter it
+        return functools.partial(robust.control, layers=LAYERS[layers], adaptation=adaptation)
+    return CONTROLLERS[controller]  # FL has no robust term: neither option enters it
 
 
 class Trajectory(NamedTuple):
@@ -64,7 +69,9 @@ class Trajectory(NamedTuple):
         s: (N, 2) rad/s, s = v - v_c.
         v_c: (N, 2) rad/s, the wheel-speed command of the kinematic law (15).
         wheel_speed: (N, 2) rad/s, v = (φ̇_R, φ̇_L).
-        torque: (N, 2) N·m, (τ_R, τ_L).
+        torque: (N, 2) N·m, (τ_R, τ_L) applied to the wheels: the command
+            saturated to `scenario.robot.torque_limit`.
+        commanded_torque: (N, 2) N·m, what the controller asked for.
         gamma_hat: (N,) m/s, Γ̂.
         y_hat: (N,) N·m, Ŷ.
         slip: (N, 3) m/s, (γ̇_R, γ̇_L, η̇), the true slips (unknown to the controller).
@@ -83,6 +90,7 @@ class Trajectory(NamedTuple):
     v_c: Array
     wheel_speed: Array
     torque: Array
+    commanded_torque: Array
     gamma_hat: Array
     y_hat: Array
     slip: Array
@@ -101,7 +109,7 @@ class LoopState(NamedTuple):
         adaptive: `AdaptiveGains`, the controller's state.
         cost_error: m²·s, running ∫‖e‖²dt from `CostConfig.error_start`.
         cost_transient: m²·s, running ∫‖e‖²dt before it.
-        cost_torque: (N·m)²·s, running ∫‖τ‖²dt.
+        cost_torque: (N·m)²·s, running ∫‖τ‖²dt of the applied torque.
     """
 
     pose: Array
@@ -133,18 +141,31 @@ def _where(cond, a, b):
     return jax.tree.map(lambda x, y: jnp.where(cond, x, y), a, b)
 
 
-def closed_loop(controller, plant):
+class Evaluation(NamedTuple):
+    """What the closed loop computes at one instant besides the rates.
+
+    Fields:
+        control: `ControlOutput`, with the commanded torque.
+        applied_torque: (2,) N·m, the command saturated to the true robot's limit.
+    """
+
+    control: ControlOutput
+    applied_torque: Array
+
+
+def closed_loop(controller, plant, saturate):
     """Plant + controller + cost integrands as one vector field f(u, y, args) -> (ẏ, aux).
 
     controller: a `wmrjax.control` function; plant: like `wmrjax.plant.plant_rates`;
-    u: the `Signals` at the evaluation time; y: `LoopState`;
-    args: (gains, scenario, cost); aux: the `ControlOutput` at (u, y).
+    saturate: a `wmrjax.saturation` function; u: the `Signals` at the evaluation
+    time; y: `LoopState`; args: (gains, scenario, cost); aux: the `Evaluation` at (u, y).
     """
 
-    def vector_field(u: Signals, y: LoopState, args) -> tuple[LoopState, ControlOutput]:
+    def vector_field(u: Signals, y: LoopState, args) -> tuple[LoopState, Evaluation]:
         gains, scenario, cost = args
         out = controller(u.target, y.pose, y.wheel_speed, y.adaptive, gains, scenario.estimate)
-        pose_dot, accel = plant(u, y.pose, y.wheel_speed, out.torque, scenario.robot)
+        applied = saturate(out.torque, scenario.robot.torque_limit)
+        pose_dot, accel = plant(u, y.pose, y.wheel_speed, applied, scenario.robot)
         error_sq, counted = jnp.sum(out.error**2), u.t >= cost.error_start
         rates = LoopState(
             pose_dot,
@@ -152,15 +173,15 @@ def closed_loop(controller, plant):
             out.adaptive_rate,
             jnp.where(counted, error_sq, 0.0),
             jnp.where(counted, 0.0, error_sq),
-            jnp.sum(out.torque**2),
+            jnp.sum(applied**2),
         )
-        return materialize((rates, out), u.t)
+        return materialize((rates, Evaluation(out, applied)), u.t)
 
     return vector_field
 
 
-def _sample(u: Signals, y: LoopState, out: ControlOutput, model: RobotParams) -> _Sample:
-    theta = y.pose[2]
+def _sample(u: Signals, y: LoopState, evaluation: Evaluation, model: RobotParams) -> _Sample:
+    theta, out = y.pose[2], evaluation.control
     return _Sample(
         pose=y.pose,
         point=y.pose[:2] + model.c * jnp.stack([jnp.cos(theta), jnp.sin(theta)]),
@@ -169,7 +190,8 @@ def _sample(u: Signals, y: LoopState, out: ControlOutput, model: RobotParams) ->
         s=out.s,
         v_c=y.wheel_speed - out.s,
         wheel_speed=y.wheel_speed,
-        torque=out.torque,
+        torque=evaluation.applied_torque,
+        commanded_torque=out.torque,
         gamma_hat=y.adaptive.gamma_hat,
         y_hat=y.adaptive.y_hat,
         slip=u.slip_vel,
@@ -177,9 +199,25 @@ def _sample(u: Signals, y: LoopState, out: ControlOutput, model: RobotParams) ->
     )
 
 
-def _rollout(gains, scenario, cost, limits, *, controller, layers, dt, n_steps, plant, record):
+def _rollout(
+    gains,
+    scenario,
+    cost,
+    limits,
+    *,
+    controller,
+    layers,
+    adaptation,
+    plant,
+    saturation,
+    dt,
+    n_steps,
+    record,
+):
     dtype = scenario.pose0.dtype
-    vector_field = closed_loop(control_law(controller, layers), plant)
+    vector_field = closed_loop(
+        control_law(controller, layers, adaptation), PLANTS[plant], SATURATIONS[saturation]
+    )
     step = rk4(vector_field, dt)
     args = (gains, scenario, cost)
     model = scenario.estimate
@@ -201,7 +239,8 @@ def _rollout(gains, scenario, cost, limits, *, controller, layers, dt, n_steps, 
         k, nodes = xs
         alive = (carry.status == 0) & (k < n_steps)
         y_in = _where(alive, carry.y, y0)  # frozen rollouts step a harmless dummy
-        y_next, out = step(nodes[0].t, y_in, args, nodes)
+        y_next, evaluation = step(nodes[0].t, y_in, args, nodes)
+        error, applied = evaluation.control.error, evaluation.applied_torque
         reason, margins_next = check(nodes[2], y_next)
         healthy = alive & (reason == 0)
         crossing = nodes[0].t + dt * crossing_fraction(carry.margins, margins_next, reason)
@@ -213,17 +252,21 @@ def _rollout(gains, scenario, cost, limits, *, controller, layers, dt, n_steps, 
             barrier=jnp.where(healthy, carry.barrier + dt / 2 * phi, carry.barrier),
             peak_torque=jnp.where(
                 alive,
-                jnp.maximum(carry.peak_torque, jnp.max(jnp.abs(out.torque))),
+                jnp.maximum(carry.peak_torque, jnp.max(jnp.abs(applied))),
                 carry.peak_torque,
             ),
             max_error_sq_settled=jnp.where(
                 settled,
-                jnp.maximum(carry.max_error_sq_settled, jnp.sum(out.error**2)),
+                jnp.maximum(carry.max_error_sq_settled, jnp.sum(error**2)),
                 carry.max_error_sq_settled,
             ),
             status=jnp.where(alive, reason, carry.status),
             t_diverged=jnp.where(alive & (reason != 0), crossing, carry.t_diverged),
-            last=_where(alive, _sample(nodes[0], y_in, out, model), carry.last) if record else None,
+            last=(
+                _where(alive, _sample(nodes[0], y_in, evaluation, model), carry.last)
+                if record
+                else None
+            ),
         )
         return next_carry, next_carry.last
 
@@ -277,8 +320,16 @@ def _rollout(gains, scenario, cost, limits, *, controller, layers, dt, n_steps, 
     )
 
 
-_STATIC = ("controller", "layers", "dt", "n_steps", "plant", "record")
+_STATIC = ("controller", "layers", "adaptation", "plant", "saturation", "dt", "n_steps", "record")
 _rollout_jit = jax.jit(_rollout, static_argnames=_STATIC)
+# the static options of every rollout function and the names each one accepts
+CHOICES = {
+    "controller": CONTROLLERS,
+    "layers": LAYERS,
+    "adaptation": robust.ADAPTATIONS,
+    "plant": PLANTS,
+    "saturation": SATURATIONS,
+}
 
 
 def simulate(
@@ -287,10 +338,12 @@ def simulate(
     *,
     controller: str = "robust",
     layers: str = "smooth",
+    adaptation: str = "paper",
+    plant: str = "paper",
+    saturation: str = "hard",
     dt: float = 1e-3,
     t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
-    plant=plant_rates,
 ) -> Trajectory:
     """Roll out one scenario with fixed-step RK4 and record every step.
 
@@ -299,26 +352,27 @@ def simulate(
     layers: the robust terms' boundary layers, "smooth" (differentiable, the
     default) or "paper" (the printed piecewise (29), (36); stiff inside the
     layer, so use a converged dt): see `wmrjax.layers`;
+    adaptation: the robust controller's adaptive laws, "paper" or
+    "conditional" (anti-windup under torque limits; `wmrjax.robust`);
+    plant: "paper" (the printed dynamics (12), `wmrjax.plant`) or "lagrangian"
+    (derived from the kinetic energy, `wmrjax.lagrangian`);
+    saturation: how `RobotParams.torque_limit` clips the torque, "hard" or
+    "smooth" (`wmrjax.saturation`; no effect without a limit);
     dt, t_final: step and horizon in s (the horizon is rounded to whole steps);
-    limits: what counts as divergence; plant: the vector field, with the
-    signature of `wmrjax.plant.plant_rates`.
-    Works under jit (dt, t_final, controller, layers, plant static), vmap and grad.
-    Concrete bad inputs raise ValueError naming the field.
+    limits: what counts as divergence.
+    Works under jit (everything but gains, scenario and limits static), vmap
+    and grad. Concrete bad inputs raise ValueError naming the field.
     """
-    n_steps = check_call(
-        gains, scenario, controller, dt, t_final, CONTROLLERS, limits=limits, layers=layers
-    )
-    return _rollout_jit(
-        gains,
-        scenario,
-        CostConfig(),
-        limits,
+    options = dict(
         controller=controller,
         layers=layers,
-        dt=dt,
-        n_steps=n_steps,
+        adaptation=adaptation,
         plant=plant,
-        record=True,
+        saturation=saturation,
+    )
+    n_steps = check_call(gains, scenario, dt, t_final, CHOICES, limits=limits, **options)
+    return _rollout_jit(
+        gains, scenario, CostConfig(), limits, dt=dt, n_steps=n_steps, record=True, **options
     )
 
 
@@ -329,10 +383,12 @@ def tracking_cost(
     *,
     controller: str = "robust",
     layers: str = "smooth",
+    adaptation: str = "paper",
+    plant: str = "paper",
+    saturation: str = "hard",
     dt: float = 1e-3,
     t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
-    plant=plant_rates,
 ) -> Costs:
     """Integrated `Costs` of one rollout, without storing the trajectory.
 
@@ -340,28 +396,16 @@ def tracking_cost(
     integrals are RK4 quadratures (the integrands are states of the ODE).
     Differentiate `Costs.loss` (or any field) with jax.grad / jax.jacfwd.
     """
-    n_steps = check_call(
-        gains,
-        scenario,
-        controller,
-        dt,
-        t_final,
-        CONTROLLERS,
-        limits=limits,
-        cost=cost,
-        layers=layers,
-    )
-    return _rollout_jit(
-        gains,
-        scenario,
-        cost,
-        limits,
+    options = dict(
         controller=controller,
         layers=layers,
-        dt=dt,
-        n_steps=n_steps,
+        adaptation=adaptation,
         plant=plant,
-        record=False,
+        saturation=saturation,
+    )
+    n_steps = check_call(gains, scenario, dt, t_final, CHOICES, limits=limits, cost=cost, **options)
+    return _rollout_jit(
+        gains, scenario, cost, limits, dt=dt, n_steps=n_steps, record=False, **options
     )
 
 
@@ -371,35 +415,26 @@ def simulate_batch(
     *,
     controller: str = "robust",
     layers: str = "smooth",
+    adaptation: str = "paper",
+    plant: str = "paper",
+    saturation: str = "hard",
     dt: float = 1e-3,
     t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
-    plant=plant_rates,
 ) -> Trajectory:
     """`simulate` vmapped over a batch of scenarios (a leading axis on every leaf).
 
     The batch is split over all devices (`wmrjax.devices.over_devices`).
     """
-    check_call(
-        gains,
-        scenarios,
-        controller,
-        dt,
-        t_final,
-        CONTROLLERS,
-        limits=limits,
-        layers=layers,
-        batch_ndim=1,
-    )
-    fn = functools.partial(
-        simulate,
+    options = dict(
         controller=controller,
         layers=layers,
-        dt=dt,
-        t_final=t_final,
-        limits=limits,
+        adaptation=adaptation,
         plant=plant,
+        saturation=saturation,
     )
+    check_call(gains, scenarios, dt, t_final, CHOICES, limits=limits, batch_ndim=1, **options)
+    fn = functools.partial(simulate, dt=dt, t_final=t_final, limits=limits, **options)
     return over_devices(lambda batch: jax.vmap(fn, in_axes=(None, 0))(gains, batch), scenarios)
 
 
@@ -410,37 +445,29 @@ def tracking_cost_batch(
     *,
     controller: str = "robust",
     layers: str = "smooth",
+    adaptation: str = "paper",
+    plant: str = "paper",
+    saturation: str = "hard",
     dt: float = 1e-3,
     t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
-    plant=plant_rates,
 ) -> Costs:
     """`tracking_cost` vmapped over a batch of scenarios; a diverged one is only a flag.
 
     The batch is split over all devices (`wmrjax.devices.over_devices`); this is
     the entry point the tuner uses too.
     """
-    check_call(
-        gains,
-        scenarios,
-        controller,
-        dt,
-        t_final,
-        CONTROLLERS,
-        limits=limits,
-        cost=cost,
-        layers=layers,
-        batch_ndim=1,
-    )
-    fn = functools.partial(
-        tracking_cost,
+    options = dict(
         controller=controller,
         layers=layers,
-        dt=dt,
-        t_final=t_final,
-        limits=limits,
+        adaptation=adaptation,
         plant=plant,
+        saturation=saturation,
     )
+    check_call(
+        gains, scenarios, dt, t_final, CHOICES, limits=limits, cost=cost, batch_ndim=1, **options
+    )
+    fn = functools.partial(tracking_cost, dt=dt, t_final=t_final, limits=limits, **options)
     return over_devices(
         lambda batch: jax.vmap(fn, in_axes=(None, 0, None))(gains, batch, cost), scenarios
     )

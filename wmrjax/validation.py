@@ -13,10 +13,10 @@ from wmrjax.costs import CostConfig
 from wmrjax.divergence import DivergenceLimits
 from wmrjax.gains import SHAPES as _GAIN_SHAPES
 from wmrjax.gains import Gains
-from wmrjax.layers import LAYERS
 from wmrjax.scenario import Scenario, paper_scenario
 
-_INF_ALLOWED = {"slip.t_off"}  # +inf means "never switched off"
+# +inf means "never switched off" and "no torque limit"
+_INF_ALLOWED = {"slip.t_off", "robot.torque_limit", "estimate.torque_limit"}
 _NONNEGATIVE = {"robot.a", "estimate.a"}  # G may sit on the axle
 
 
@@ -97,7 +97,8 @@ def check_gains(gains: Gains, batch_ndim: int = 0) -> None:
 
 
 def check_scenario(scenario: Scenario, batch_ndim: int = 0) -> None:
-    """Shapes as in `paper_scenario()`, no NaN, no inf (but slip.t_off), positive robots."""
+    """Shapes as in `paper_scenario()`, no NaN, positive robots, no inf but +inf where
+    allowed (slip.t_off: never off; the torque limits: none)."""
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a wmrjax.Scenario, got {type(scenario).__name__}")
     _reject_sequences(scenario, "scenario", "write jnp.asarray({value!r})")
@@ -145,7 +146,7 @@ def check_cost(cost) -> None:
     if not isinstance(cost, CostConfig):
         raise ValueError(
             f"cost must be a wmrjax.CostConfig, got {type(cost).__name__} ({cost!r}); "
-            "dt, t_final, controller, layers and limits are keyword-only, "
+            "dt, t_final, limits and the options (controller, layers, ...) are keyword-only, "
             "e.g. tracking_cost(gains, scenario, dt=1e-3)"
         )
     for name, leaf in zip(cost._fields, cost, strict=True):
@@ -172,21 +173,23 @@ def check_limits(limits) -> None:
 def check_call(
     gains,
     scenario,
-    controller,
     dt,
     t_final,
-    controllers,
+    choices: dict,
     *,
     limits,
-    layers="smooth",
     cost=None,
     batch_ndim=0,
+    **options,
 ) -> int:
-    """All checks of a rollout call; returns the number of steps."""
-    if controller not in controllers:
-        raise ValueError(f"controller must be one of {sorted(controllers)}, got {controller!r}")
-    if layers not in LAYERS:
-        raise ValueError(f"layers must be one of {sorted(LAYERS)}, got {layers!r}")
+    """All checks of a rollout call; returns the number of steps.
+
+    choices: for each static option (controller, layers, ...), the names it
+    accepts; options: the values given.
+    """
+    for name, value in options.items():
+        if value not in choices[name]:
+            raise ValueError(f"{name} must be one of {sorted(choices[name])}, got {value!r}")
     check_gains(gains)
     check_limits(limits)
     check_scenario(scenario, batch_ndim)

@@ -1,0 +1,52 @@
+"""Motor torque limits: how a commanded torque becomes the torque a wheel gets.
+
+Each wheel's torque is limited to ±L (`RobotParams.torque_limit`, N·m; +inf:
+no limit). Two models of the motor:
+
+* "hard" (the default): clip(τ, -L, L), what a current-limited drive does. Exact;
+  its derivative is 1 inside the limit and 0 on a saturated wheel, so gradients
+  stay finite but see nothing of the commanded torque while it is clipped.
+* "smooth": τ - w·softplus((τ - L)/w) + w·softplus((-τ - L)/w) with
+  w = SMOOTH_WIDTH·L: never beyond ±L, within w·e^(-(L - |τ|)/w) of τ inside the
+  limit (2e-6·L at |τ| = L/2), and its derivative decays smoothly past
+  the limit instead of dropping to 0, so a saturated stretch still passes a
+  gradient. It rounds the corner: |τ| = L gives L - w·ln 2.
+
+An infinite limit gives τ back exactly, with derivative 1, in both.
+"""
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+SMOOTH_WIDTH = 0.05  # width of the smooth corner, as a fraction of the limit
+
+
+def hard_saturation(torque: Array, limit: Array) -> Array:
+    """clip(torque, -limit, limit), N·m, per wheel."""
+    return jnp.clip(torque, -limit, limit)
+
+
+def smooth_saturation(torque: Array, limit: Array) -> Array:
+    """A C∞ clip to ±limit (N·m) that equals torque far inside it; see the module docstring."""
+    finite = jnp.isfinite(limit)
+    safe_limit = jnp.where(finite, limit, 1.0)  # no inf·0 in the untaken branch's gradient
+    w = SMOOTH_WIDTH * safe_limit
+    clipped = (
+        torque
+        - w * jax.nn.softplus((torque - safe_limit) / w)
+        + w * jax.nn.softplus((-torque - safe_limit) / w)
+    )
+    return jnp.where(finite, clipped, torque)
+
+
+SATURATIONS = {"hard": hard_saturation, "smooth": smooth_saturation}
+
+
+def scale_into_limit(torque: Array, limit: Array) -> tuple[Array, Array]:
+    """(τ·min(1, limit/max|τ|), whether it was scaled): the torque vector shortened
+    into ±limit with its direction kept; unchanged (exactly) within the limit."""
+    peak = jnp.max(jnp.abs(torque))
+    over = peak > limit
+    factor = jnp.where(over, limit / jnp.where(over, peak, 1.0), 1.0)
+    return torque * factor, over
