@@ -17,9 +17,10 @@ divide by the paper plant's time of the same kind. Prints a table; --out writes 
 """
 
 import argparse
-import json
 import time
+from pathlib import Path
 
+from tuning.outputs import write_json
 from wmrjax.devices import configure_cpu
 
 VARIANTS = {  # name -> (torque limit N·m, tracking_cost options)
@@ -98,9 +99,7 @@ def main(argv=None) -> dict:
     result = run("quick" if args.quick else "full")
     print(table(result))
     if args.out:
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=2)
-            f.write("\n")
+        write_json(Path(args.out), result)
     return result
 
 

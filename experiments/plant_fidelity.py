@@ -15,12 +15,12 @@ fidelity.png: ‖e‖(t) and τ_R(t) on the paper scenario under both plants.
 """
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from experiments.common import load_gains, output_dir, start_jax
+from tuning.outputs import write_json
 from wmrjax.compile_cache import add_compile_cache_flag
 
 PLANTS = ("paper", "lagrangian")
@@ -154,7 +154,7 @@ def main(argv=None) -> dict:
         "n_heldout": len(heldout.pose0),
         "rows": rows,
     }
-    (out / "fidelity.json").write_text(json.dumps(report, indent=2) + "\n")
+    write_json(out / "fidelity.json", report)
     if args.plots:
         runs = {
             (controller, plant): w.simulate(
