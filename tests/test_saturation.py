@@ -17,7 +17,7 @@ def test_saturation_never_exceeds_the_limit_and_is_exact_without_one(name):
         applied = jax.vmap(saturate, (0, None))(torque, jnp.asarray(limit))
         assert np.all(np.abs(applied) <= limit)
         inside = np.abs(np.asarray(torque)) <= limit / 2
-        np.testing.assert_allclose(applied[inside], torque[inside], rtol=3e-6 * limit)
+        np.testing.assert_allclose(applied[inside], torque[inside], rtol=0, atol=2.3e-6 * limit)
     np.testing.assert_array_equal(saturate(torque, jnp.inf), torque)
     slope = jax.grad(lambda x: saturate(x, jnp.inf).sum())(torque)
     np.testing.assert_array_equal(slope, 1.0)
@@ -27,6 +27,13 @@ def test_smooth_saturation_passes_a_gradient_where_the_hard_clip_does_not():
     limit, torque = jnp.asarray(20.0), jnp.asarray(21.0)
     assert jax.grad(SATURATIONS["hard"])(torque, limit) == 0.0
     assert 0.0 < jax.grad(SATURATIONS["smooth"])(torque, limit) < 1.0
+
+
+def test_the_hard_clip_passes_a_torque_at_the_limit_with_slope_one():
+    limit = jnp.asarray(20.0)  # a command scaled onto the limit lands exactly here
+    for torque in (20.0, -20.0):
+        assert jax.grad(SATURATIONS["hard"])(jnp.asarray(torque), limit) == 1.0
+    assert jax.grad(SATURATIONS["hard"], argnums=1)(jnp.asarray(-25.0), limit) == -1.0
 
 
 @pytest.fixture(scope="module")

@@ -150,7 +150,7 @@ def test_cmaes_smoke_with_a_config_file(tmp_path):
     saved = json.loads((tmp_path / "cma" / "config.json").read_text())
     assert saved["t_final"] == 2.5  # the command line overrides the file
     assert saved["ranges"]["long_amp"] == [0.1, 0.2] and saved["ranges"]["t_on"] == [1.0, 4.0]
-    assert result["torque_limit"] == 30.0 and result["adaptation"] == "conditional"
+    assert result["torque_limit"] == 30.0 and result["rollouts"]["adaptation"] == "conditional"
     per_scenario = run["report"]["per_scenario"]  # the report is measured under the limit
     assert max(row["peak_torque"]["after"] for row in per_scenario.values()) <= 30.0
 
@@ -158,14 +158,31 @@ def test_cmaes_smoke_with_a_config_file(tmp_path):
 def test_forward_and_reverse_gradients_agree():
     scenarios = sample_scenarios(jax.random.PRNGKey(5), 2)
     theta = to_vector(Gains.paper()) + 0.1  # away from the reference: every term moves
-    horizon, cost = RolloutSettings(1e-3, 2.5), CostConfig(error_start=1.0, settle=1.5)
-    objective = Objective(cost, horizon, Weights(), Floors())
-    batch = Batch(scenarios, batch_costs(Gains.paper(), scenarios, cost, horizon))
+    settings = RolloutSettings(dt=1e-3, t_final=2.5)
+    cost = CostConfig(error_start=1.0, settle=1.5)
+    objective = Objective(cost, settings, Weights(), Floors())
+    batch = Batch(scenarios, batch_costs(Gains.paper(), scenarios, cost, settings))
     (v_rev, _), g_rev = jax.jit(loss_and_grad(objective, "rev"))(theta, batch)
     (v_fwd, _), g_fwd = jax.jit(loss_and_grad(objective, "fwd"))(theta, batch)
     np.testing.assert_allclose(v_fwd, v_rev, rtol=1e-12)
     np.testing.assert_allclose(g_fwd, g_rev, rtol=1e-8, atol=1e-12)
     assert np.all(np.isfinite(g_rev)) and np.abs(g_rev).max() > 0
+
+
+def test_the_cli_choices_are_the_librarys():
+    from wmrjax.rollout import CHOICES
+
+    parser = optimize.build_parser()
+    for name in ("adaptation", "saturation", "plant"):
+        (action,) = [a for a in parser._actions if a.dest == name]
+        assert sorted(action.choices) == sorted(CHOICES[name])
+
+
+def test_a_null_adaptation_in_a_config_file_means_the_default(tmp_path):
+    config = tmp_path / "run.json"
+    config.write_text(json.dumps({"adaptation": None, "torque_limit": 40}))
+    args = optimize.parse_args(["--config", str(config)])
+    assert args.adaptation == "conditional" and args.torque_limit == 40
 
 
 def test_config_file_sets_defaults_that_flags_override(tmp_path):
@@ -213,7 +230,14 @@ def _write(path, text):
             "must start at >= 0",
         ),
         (lambda d: ["--config", _write(d / "c.json", '{"method": "sgd"}')], "must be one of"),
-        (lambda d: ["--torque-limit", "0"], "--torque-limit must be > 0"),
+        (lambda d: ["--torque-limit", "0"], "--torque-limit must be finite and > 0"),
+        (lambda d: ["--torque-limit", "inf"], "--torque-limit must be finite and > 0"),
+        (lambda d: ["--adaptation", "conditional"], "needs --torque-limit"),
+        (lambda d: ["--saturation", "smooth"], "needs --torque-limit"),
+        (
+            lambda d: ["--config", _write(d / "c.json", '{"torque_limit": "50"}')],
+            "torque_limit must be a number",
+        ),
     ],
 )
 def test_bad_arguments_are_one_error_line_and_status_2(tmp_path, capsys, make_args, message):

@@ -353,8 +353,14 @@ def _check_args(parser: argparse.ArgumentParser, args) -> None:
         parser.error(f"--error-start {args.error_start} must be before --t-final {args.t_final}")
     if args.settle is None:
         args.settle = min(10.0, args.t_final / 2)
-    if args.torque_limit is not None and not args.torque_limit > 0:
-        parser.error(f"--torque-limit must be > 0 N·m, got {args.torque_limit}")
+    if args.torque_limit is None:
+        for name, inert in (("adaptation", "conditional"), ("saturation", "smooth")):
+            if getattr(args, name) == inert:
+                parser.error(
+                    f"{_option(parser, name)} {inert} needs --torque-limit (no effect without)"
+                )
+    elif not (math.isfinite(args.torque_limit) and args.torque_limit > 0):
+        parser.error(f"--torque-limit must be finite and > 0 N·m, got {args.torque_limit}")
     if args.adaptation is None:
         args.adaptation = "paper" if args.torque_limit is None else "conditional"
     if not 0 <= args.settle < args.t_final:
@@ -404,11 +410,17 @@ def _read_config(parser: argparse.ArgumentParser, path: str, option: str = "--co
     if unknown:
         parser.error(f"{where}: unknown keys {unknown}; valid keys: {sorted(allowed)}")
     choices = {a.dest: a.choices for a in parser._actions if a.choices is not None}
+    types = {a.dest: a.type for a in parser._actions}  # of the options whose default is None
     for name, value in values.items():
         default = DEFAULTS.get(name)
+        if value is None and default is None:  # None: the option's own default, e.g. "auto"
+            continue
         if name in choices and value not in choices[name]:
             parser.error(f"{where}: {name} must be one of {list(choices[name])}, got {value!r}")
-        if default is None or value is None:
+        if default is None:
+            kind = {float: (int, float), int: int}.get(types.get(name))
+            if kind and (not isinstance(value, kind) or isinstance(value, bool)):
+                parser.error(f"{where}: {name} must be a number, got {value!r}")
             continue
         kind = (int, float) if isinstance(default, float) else type(default)
         if not isinstance(value, kind) or isinstance(value, bool) is not isinstance(default, bool):

@@ -60,7 +60,13 @@ def objective_of(args) -> Objective:
         error_start=args.error_start, barrier_width=args.barrier_width, settle=args.settle
     )
     weights = Weights(**{name: getattr(args, f"weight_{name}") for name in Weights._fields})
-    settings = RolloutSettings(args.dt, args.t_final, args.adaptation, args.saturation, args.plant)
+    settings = RolloutSettings(
+        dt=args.dt,
+        t_final=args.t_final,
+        adaptation=args.adaptation,
+        saturation=args.saturation,
+        plant=args.plant,
+    )
     return Objective(cost, settings, weights, Floors())
 
 
@@ -151,7 +157,9 @@ def _format_scenarios(report: dict) -> str:
 
 
 def _relative_change(fine: float, coarse: float) -> float:
-    """|fine/coarse - 1|; 0 when both are 0, inf when only coarse is, NaN if either is."""
+    """|fine/coarse - 1|; NaN if either is NaN, 0 when both are 0, inf when only coarse is."""
+    if math.isnan(fine) or math.isnan(coarse):
+        return math.nan
     if coarse == 0:
         return 0.0 if fine == 0 else math.inf
     return abs(fine / coarse - 1)
@@ -286,8 +294,7 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
         "x64": bool(jax.config.jax_enable_x64),
         "seed": args.seed,
         "torque_limit": args.torque_limit,
-        "adaptation": args.adaptation,
-        "plant": args.plant,
+        "rollouts": objective.settings._asdict(),  # dt, t_final, adaptation, saturation, plant
         "heldout_seed": heldout_seed,
         "backend": jax.default_backend(),
     }

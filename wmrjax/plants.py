@@ -2,12 +2,13 @@
 
 from jax import Array
 
-from wmrjax import lagrangian, plant
+from wmrjax import lagrangian
+from wmrjax.plant import plant_rates
 from wmrjax.scenario import Scenario
 from wmrjax.signals import signals_at
 
 # name -> plant_rates(signals, pose, wheel_speed, torque, robot) -> (pose_dot, wheel_accel)
-PLANTS = {"paper": plant.plant_rates, "lagrangian": lagrangian.plant_rates}
+PLANTS = {"paper": plant_rates, "lagrangian": lagrangian.plant_rates}
 
 
 def plant_derivative(

@@ -84,6 +84,8 @@ def control(
         -gains.k * s + mass_apply(model, v_c_dot) + coriolis_force(model, wheel_speed, v_c) - d_hat
     )
     y_rate = gains.psi * layers.rate(s, gains.kappa)
+    if adaptation not in ADAPTATIONS:
+        raise ValueError(f"adaptation must be one of {list(ADAPTATIONS)}, got {adaptation!r}")
     if adaptation == "conditional":
         torque, frozen = scale_into_limit(torque, model.torque_limit)
         gamma_rate, y_rate = (jnp.where(frozen, 0.0, rate) for rate in (gamma_rate, y_rate))

@@ -8,9 +8,11 @@ no limit). Two models of the motor:
   stay finite but see nothing of the commanded torque while it is clipped.
 * "smooth": τ - w·softplus((τ - L)/w) + w·softplus((-τ - L)/w) with
   w = SMOOTH_WIDTH·L: never beyond ±L, within w·e^(-(L - |τ|)/w) of τ inside the
-  limit (2e-6·L at |τ| = L/2), and its derivative decays smoothly past
+  limit (2.3e-6·L at |τ| = L/2), and its derivative decays smoothly past
   the limit instead of dropping to 0, so a saturated stretch still passes a
-  gradient. It rounds the corner: |τ| = L gives L - w·ln 2.
+  gradient. It rounds the corner: |τ| = L gives L - w·ln 2 (3.5 % short), so a
+  controller that scales its command onto L (adaptation="conditional") gets
+  3.5 % less than it asks for whenever it saturates.
 
 An infinite limit gives τ back exactly, with derivative 1, in both.
 """
@@ -22,9 +24,24 @@ from jax import Array
 SMOOTH_WIDTH = 0.05  # width of the smooth corner, as a fraction of the limit
 
 
+@jax.custom_jvp
 def hard_saturation(torque: Array, limit: Array) -> Array:
-    """clip(torque, -limit, limit), N·m, per wheel."""
+    """clip(torque, -limit, limit), N·m, per wheel.
+
+    Its derivative is the torque's where |τ| ≤ limit, the limit's (with the
+    torque's sign) beyond: 1 at the limit itself, where a torque scaled onto it
+    (`scale_into_limit`) lands, not jnp.clip's 0.5 at a tie.
+    """
     return jnp.clip(torque, -limit, limit)
+
+
+@hard_saturation.defjvp
+def _hard_saturation_jvp(primals, tangents):
+    torque, limit = primals
+    d_torque, d_limit = tangents
+    d_edge = jnp.where(torque > 0, d_limit, -d_limit)
+    tangent = jnp.where(jnp.abs(torque) <= limit, d_torque, d_edge)
+    return hard_saturation(torque, limit), tangent
 
 
 def smooth_saturation(torque: Array, limit: Array) -> Array:
