@@ -120,3 +120,16 @@ def test_the_plant_solves_the_equation_of_the_autodiff_matrices():
             - lagrangian.velocity_force(q, w_all, robot)
         )
         np.testing.assert_allclose(accel, np.linalg.solve(mass, net), rtol=1e-12, atol=1e-12)
+
+
+def test_the_lateral_slip_term_has_the_opposite_sign_and_the_wheels_mass():
+    """(12) prints C η̇ = m_G (r/2) ω η̇ [1, 1]; the kinetic energy gives -(m_G + 2 m_W)."""
+    for robot, q, v in _random_states(3):
+        eta_dot = 0.4
+        with_slip = lagrangian.velocity_force(
+            q, jnp.concatenate([v, jnp.asarray([0, 0, eta_dot])]), robot
+        )
+        without = lagrangian.velocity_force(q, jnp.concatenate([v, jnp.zeros(3)]), robot)
+        omega = robot.r * (v[0] - v[1]) / (2 * robot.b)
+        expected = -(robot.m_g + 2 * robot.m_w) * robot.r / 2 * omega * eta_dot
+        np.testing.assert_allclose(with_slip - without, [expected, expected], rtol=1e-12)

@@ -8,10 +8,11 @@ up (Ŷ → 10⁶ on the paper scenario at ±50 N·m) and the robot loses the tar
 
 * conditional integration, the classic anti-windup for integrators (K. J.
   Åström and L. Rundqwist, "Integrator windup and how to avoid it", American
-  Control Conference 1989; stopping adaptation while the input saturates is
-  its adaptive-control form, P. A. Ioannou and J. Sun, Robust Adaptive
-  Control, Prentice Hall 1996, ch. 8): both gains are frozen while the law's
-  torque exceeds L on either wheel;
+  Control Conference 1989), applied to the adaptive laws, which integrate ‖e‖
+  and ‖s‖: both gains are frozen while the law's torque exceeds L on either
+  wheel. It is the input-side counterpart of the dead-zone modification of
+  adaptive laws (P. A. Ioannou and J. Sun, Robust Adaptive Control, Prentice
+  Hall 1996, ch. 8), which freezes adaptation while the error cannot be trusted;
 * direction-preserving scaling: such a torque is scaled by L/max|τ| as a
   whole instead of being clipped per wheel, so that the split between
   forward and turning torque, which the law chose, survives the limit (a
