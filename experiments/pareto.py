@@ -1,13 +1,15 @@
 """The tracking-effort Pareto front of tuned robust gains, on held-out 20 s scenarios.
 
-    python -m experiments.pareto [--weights 1 2 3.5 6 10] [--out DIR] [--quick]
+    python -m experiments.pareto [--weights 1 2 3.5 6 10] [--weight-worse 0] [--out DIR]
 
-Runs the default tuner (`python -m tuning.optimize`) once per RMS-torque weight
-(--weight-rms-torque; every other setting at its default), each into its own
-subdirectory of --out, and plots the held-out averages at dt/4 of each tuned
-gain set: ∫‖e‖²dt over the whole run and from --error-start (tracking under
-slip) against RMS torque, with `Gains.paper()`, the default tuner's gains (the
-default weight) and FL with `Gains.paper()` marked. FL's averages are the
+Runs the tuner (`python -m tuning.optimize`) once per RMS-torque weight
+(--weight-rms-torque; every other setting at its default but --weight-worse),
+each into its own subdirectory of --out, and plots the held-out averages at
+dt/4 of each tuned gain set: ∫‖e‖²dt over the whole run and from --error-start
+(tracking under slip) against RMS torque, with `Gains.paper()`, the default RMS
+weight and FL with `Gains.paper()` marked. The tuner's `worse` penalty is off
+by default here: it keeps every weight where no metric is worse than
+`Gains.paper()`'s, which hides the trade-off the front is drawn to show. FL's averages are the
 tuner's report of it (at dt, not dt/4) and cover each rollout's healthy window
 only; the share of its held-out rollouts that diverged is in the legend.
 Writes pareto.json and pareto.png.
@@ -70,7 +72,7 @@ def plot(path: Path, points: list[dict], references: dict, default_weight: float
         default = [p for p in points if p["weight"] == default_weight]
         for p in default:
             ax.plot(
-                p["rms_torque"], p[metric], "s", ms=11, mfc="none", mew=2, label="default tuner"
+                p["rms_torque"], p[metric], "s", ms=11, mfc="none", mew=2, label="default weight"
             )
         for (name, ref), marker in zip(references.items(), ("*", "X"), strict=True):
             ax.plot(ref["rms_torque"], ref[metric], marker, ms=13, label=name)
@@ -97,6 +99,12 @@ def main(argv=None) -> dict:
         help="RMS-torque weights, one tuning run each (default: %(default)s)",
     )
     parser.add_argument(
+        "--weight-worse",
+        type=float,
+        default=0.0,
+        help="the tuner's --weight-worse (default: %(default)s: the plain weighted sum)",
+    )
+    parser.add_argument(
         "--out", default=None, help="output directory (default: ./wmrjax-runs/pareto-<time>)"
     )
     parser.add_argument(
@@ -106,12 +114,15 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if any(not weight >= 0 for weight in args.weights):
         parser.error(f"--weights must be >= 0, got {args.weights}")
+    if not args.weight_worse >= 0:
+        parser.error(f"--weight-worse must be >= 0, got {args.weight_worse}")
     out = output_dir(args.out, "pareto")
     default_weight = optimize.DEFAULTS["weight_rms_torque"]
 
     points, references = [], None
     for weight in args.weights:
         tuner_args = [*(QUICK if args.quick else []), "--weight-rms-torque", str(weight)]
+        tuner_args += ["--weight-worse", str(args.weight_worse)]
         tuner_args += ["--no-plots", "--out", str(out / f"weight_{weight:g}")]
         if not args.compile_cache:
             tuner_args.append("--no-compile-cache")

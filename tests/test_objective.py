@@ -10,12 +10,15 @@ from tuning.objective import (
     Floors,
     Objective,
     RolloutSettings,
+    Terms,
     Weights,
     batch_costs,
     batch_loss,
     batch_objective,
     normalised_terms,
+    objective_value,
     scenario_scores,
+    worse_penalty,
 )
 from tuning.params import to_gains, to_vector
 
@@ -118,6 +121,35 @@ def test_batch_objective_mixes_the_mean_and_the_worst():
     np.testing.assert_allclose(
         batch_objective(scores, Weights(worst=1.0, worst_fraction=0.01)), 7.0
     )
+
+
+def test_worse_penalty_counts_only_metrics_worse_on_average():
+    ones = jnp.ones(4)
+    terms = Terms(
+        transient=jnp.array([1.2, 0.9, 1.0, 0.94]),  # mean 1.01: 1 % worse
+        tracking=jnp.array([0.5, 0.7, 1.5, 0.9]),  # mean 0.9: better on average
+        settled=ones,  # equal: no penalty
+        rms_torque=jnp.array([1.1, 1.0, 1.0, 1.1]),  # mean 1.05
+        peak_torque=0.8 * ones,
+        divergence=jnp.array([0.0, 3.0, 0.0, 0.0]),  # not a metric: its own term
+    )
+    np.testing.assert_allclose(worse_penalty(terms), 0.01 + 0.05, rtol=1e-12)
+    g = jax.grad(lambda t: worse_penalty(terms._replace(transient=t)))(terms.transient)
+    np.testing.assert_allclose(g, 0.25, rtol=1e-12)  # d mean / d each of 4
+    assert float(worse_penalty(terms._replace(transient=0.9 * ones, rms_torque=ones))) == 0.0
+
+
+def test_objective_value_adds_the_worse_penalty(pair):
+    scenarios, g1, costs, _ = pair
+    objective = Objective(COST, RolloutSettings(DT, T), Weights(), Floors())
+    terms = normalised_terms(costs["g1"], costs["g0"], T, Floors())
+    plain = batch_objective(scenario_scores(terms, Weights()), Weights())
+    value, _ = objective_value(costs["g1"], costs["g0"], objective)
+    penalty = float(worse_penalty(terms))
+    assert penalty > 0  # g1 is worse than the paper's gains in some metric on average
+    np.testing.assert_allclose(value, plain + Weights().worse * penalty, rtol=1e-12)
+    none = objective._replace(weights=Weights(worse=0.0))
+    np.testing.assert_allclose(objective_value(costs["g1"], costs["g0"], none)[0], plain)
 
 
 @pytest.mark.slow

@@ -257,12 +257,6 @@ def test_bad_arguments_are_one_error_line_and_status_2(tmp_path, capsys, make_ar
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 7 is open: this 6 s run improves every average except the whole-run error "
-    "(+1.2 %; the default 20 s run meets every target, seeds 1 and 2 miss it by +0.1 % and "
-    "+1.8 %); strict, so the test fails once a change meets the target here",
-)
 def test_a_small_run_improves_every_heldout_metric(tmp_path):
     args = ["--t-final", "6", "--error-start", "2", "--settle", "4", "--pool-size", "16"]
     args += ["--heldout-size", "4", "--iterations", "12", "--eval-every", "12", "--no-plots"]
@@ -295,3 +289,26 @@ def test_report_and_dt_check_survive_metrics_undefined_on_every_scenario():
         0.01
     )
     assert not check["artefact"]
+
+
+def test_compare_tuners_times_each_best_within_the_tolerance_and_exactly():
+    from tuning.run import REACH_TOLERANCE, compare_tuners
+
+    def rows(*points):  # (held-out loss, seconds) at successive evaluations
+        return [
+            {"heldout_loss": loss, "elapsed_s": t, "rollouts": 8 * i, "iteration": i}
+            for i, (loss, t) in enumerate(points)
+        ]
+
+    histories = {
+        "gradient": rows((11.0, 0.0), (10.45, 9.0), (10.30, 20.0)),
+        "cmaes": rows((11.0, 0.0), (10.60, 5.0), (10.40, 30.0)),
+    }
+    c = compare_tuners(histories)
+    assert c["best_heldout"] == {"gradient": 10.30, "cmaes": 10.40}
+    assert REACH_TOLERANCE * 10.40 > 0.05  # 10.45 is within the tolerance of 10.40
+    assert c["gradient_to_reach_cmaes_best"]["within_tolerance"]["elapsed_s"] == 9.0
+    assert c["gradient_to_reach_cmaes_best"]["exact"]["elapsed_s"] == 20.0
+    assert c["cmaes_to_reach_gradient_best"]["exact"] is None  # never at 10.30
+    assert c["own_best_at"]["cmaes"]["within_tolerance"]["iteration"] == 1  # 10.60 ≤ 10.608
+    assert c["own_best_at"]["cmaes"]["exact"]["iteration"] == 2

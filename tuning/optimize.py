@@ -1,6 +1,6 @@
 """Auto-tune the robust controller's gains over a distribution of slip scenarios.
 
-    python -m tuning.optimize                    # the default run (~3 min on 2 cores)
+    python -m tuning.optimize                    # the default run (~2 min on 2 cores)
     python -m tuning.optimize --no-compile-cache # the same, compiling everything afresh
     python -m tuning.optimize --config run.json  # settings from a file; flags override it
     python -m tuning.optimize --help             # every option and its default
@@ -11,7 +11,8 @@ users measure (`wmrjax.Costs`): ∫‖e‖²dt in the transient (before
 --error-start) and under slip (after it), max ‖e‖ after --settle, RMS and peak
 torque, each divided by its value for the initial gains on the same scenario,
 plus a divergence term; the batch objective mixes the mean score with the
-mean of the worst scenarios (tuning.objective). Reports every metric before
+mean of the worst scenarios and adds a penalty on each metric whose batch
+mean is worse than the initial gains' (tuning.objective). Reports every metric before
 and after on held-out scenarios (named ones, several outside the training
 ranges, and drawn ones), at dt and dt/4. Everything is written to --out.
 """
@@ -61,7 +62,7 @@ DEFAULTS = dict(
     heldout_size=16,  # drawn held-out scenarios (plus the named ones)
     seed=0,  # training batches and CMA-ES
     heldout_seed=None,  # None: seed + 1000, so held-out never overlaps training
-    learning_rate=0.05,  # Adam step in log-gain units (≈ 5 % per step)
+    learning_rate=0.1,  # Adam step in log-gain units (≈ 10 % per step)
     lr_final=0.1,  # the learning rate falls to this fraction of --lr over the run (cosine)
     clip_norm=1.0,  # global-norm clip of the gradient
     **{f"weight_{k}": v for k, v in Weights()._asdict().items()},  # tuning.objective.Weights
@@ -101,6 +102,7 @@ WEIGHT_HELP = {  # tuning.objective.Weights: each term is 1 for the initial gain
     "divergence": "weight of (|ζ1| barrier + horizon lost to divergence) / t_final",
     "worst": "share of the batch objective given to the mean of the worst scenarios",
     "worst_fraction": "fraction of the batch that counts as the worst",
+    "worse": "weight of each metric's batch mean term above 1 (worse than the initial gains)",
 }
 
 

@@ -99,16 +99,63 @@ def _methods(args, objective, bounds):
     return [(m, iterations[m.name]) for m in (gradient, cmaes) if m.name in chosen]
 
 
-def _reach(history: list[dict], target: float) -> dict | None:
-    """Rollouts and seconds at the first held-out evaluation within 2 % of target."""
+def _reach(history: list[dict], target: float, tolerance: float) -> dict | None:
+    """Rollouts and seconds at the first held-out evaluation within `tolerance`
+    (relative) of target; None if none is."""
     for row in history:
-        if "heldout_loss" in row and row["heldout_loss"] <= target * (1 + REACH_TOLERANCE):
+        if "heldout_loss" in row and row["heldout_loss"] <= target * (1 + tolerance):
             return {
                 "rollouts": row["rollouts"],
                 "elapsed_s": row["elapsed_s"],
                 "iteration": row["iteration"],
             }
     return None
+
+
+def _reach_both(history: list[dict], target: float) -> dict:
+    """`_reach` within REACH_TOLERANCE and exactly."""
+    return {
+        "within_tolerance": _reach(history, target, REACH_TOLERANCE),
+        "exact": _reach(history, target, 0.0),
+    }
+
+
+def compare_tuners(histories: dict[str, list[dict]]) -> dict:
+    """Each tuner's best held-out loss, and the wall time (rollouts, iteration) at which
+    each tuner first reaches the other's best and its own, within REACH_TOLERANCE and
+    exactly. histories: the "gradient" and "cmaes" rows of `tuning.harness.run`."""
+    best = {name: _best_heldout(h) for name, h in histories.items()}
+    return {
+        "best_heldout": best,
+        "reach_tolerance": REACH_TOLERANCE,
+        "gradient_to_reach_cmaes_best": _reach_both(histories["gradient"], best["cmaes"]),
+        "cmaes_to_reach_gradient_best": _reach_both(histories["cmaes"], best["gradient"]),
+        "own_best_at": {name: _reach_both(h, best[name]) for name, h in histories.items()},
+    }
+
+
+def _format_comparison(comparison: dict) -> str:
+    """The comparison of the two tuners as lines of wall times to each best held-out loss."""
+    best = comparison["best_heldout"]
+    tol = f"{100 * comparison['reach_tolerance']:g} %"
+
+    def times(reach: dict) -> str:
+        def at(r):
+            return "never" if r is None else f"{r['elapsed_s']:.1f} s (iteration {r['iteration']})"
+
+        return f"within {tol}: {at(reach['within_tolerance'])}; exactly: {at(reach['exact'])}"
+
+    lines = [f"comparison: best held-out loss gradient {best['gradient']:.4f}, "
+             f"cmaes {best['cmaes']:.4f}; wall time to reach"]
+    for who, key, whose in (
+        ("gradient", "gradient_to_reach_cmaes_best", "cmaes's best"),
+        ("cmaes", "own_best_at", "its own best"),
+        ("cmaes", "cmaes_to_reach_gradient_best", "gradient's best"),
+        ("gradient", "own_best_at", "its own best"),
+    ):
+        reach = comparison[key][who] if key == "own_best_at" else comparison[key]
+        lines.append(f"  {who} to {whose}: {times(reach)}")
+    return "\n".join(lines)
 
 
 def _best_heldout(history: list[dict]) -> float:
@@ -269,14 +316,8 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
 
     comparison = None
     if len(finals) == 2:
-        best = {name: _best_heldout(h) for name, h in histories.items()}
-        comparison = {
-            "best_heldout": best,
-            "gradient_to_reach_cmaes_best": _reach(histories["gradient"], best["cmaes"]),
-            "cmaes_to_reach_gradient_best": _reach(histories["cmaes"], best["gradient"]),
-            "own_best_at": {name: _reach(h, best[name]) for name, h in histories.items()},
-        }
-        print("comparison:", comparison)
+        comparison = compare_tuners(histories)
+        print(_format_comparison(comparison))
 
     result = {
         "initial_gains": gains0.to_dict(),
