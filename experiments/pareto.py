@@ -1,17 +1,19 @@
 """The tracking-effort Pareto front of tuned robust gains, on held-out 20 s scenarios.
 
-    python -m experiments.pareto [--weights 1 2 3.5 6 10] [--weight-worse 0] [--out DIR]
+    python -m experiments.pareto [--weights 1 2 3.5 6 10] [--weight-no-worse 0]
+                                 [--out DIR] [--quick]
 
 Runs the tuner (`python -m tuning.optimize`) once per RMS-torque weight
-(--weight-rms-torque; every other setting at its default but --weight-worse),
-each into its own subdirectory of --out, and plots the held-out averages at
-dt/4 of each tuned gain set: ∫‖e‖²dt over the whole run and from --error-start
-(tracking under slip) against RMS torque, with `Gains.paper()`, the default RMS
-weight and FL with `Gains.paper()` marked. The tuner's `worse` penalty is off
-by default here: it keeps every weight where no metric is worse than
-`Gains.paper()`'s, which hides the trade-off the front is drawn to show. FL's averages are the
-tuner's report of it (at dt, not dt/4) and cover each rollout's healthy window
-only; the share of its held-out rollouts that diverged is in the legend.
+(--weight-rms-torque; every other setting at its default but
+--weight-no-worse), each into its own subdirectory of --out, and plots the
+held-out averages at dt/4 of each tuned gain set: ∫‖e‖²dt over the whole run
+and from --error-start (tracking under slip) against RMS torque, with
+`Gains.paper()`, the default RMS weight and FL with `Gains.paper()` marked. The
+tuner's `no_worse` penalty is off by default here: it resists any move that
+makes a metric worse than `Gains.paper()`'s, and the front is drawn to show
+exactly those trades. FL's averages are the tuner's report of it (at dt, not
+dt/4) and cover each rollout's healthy window only; the share of its held-out
+rollouts that diverged is in the legend.
 Writes pareto.json and pareto.png.
 
 The tuning runs are sequential: each one already fills the machine's cores
@@ -20,6 +22,7 @@ with its batch, so vmapping over the weights would add no parallelism here.
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from experiments.common import output_dir
@@ -99,10 +102,10 @@ def main(argv=None) -> dict:
         help="RMS-torque weights, one tuning run each (default: %(default)s)",
     )
     parser.add_argument(
-        "--weight-worse",
+        "--weight-no-worse",
         type=float,
         default=0.0,
-        help="the tuner's --weight-worse (default: %(default)s: the plain weighted sum)",
+        help="the tuner's --weight-no-worse (default: %(default)s: the plain weighted sum)",
     )
     parser.add_argument(
         "--out", default=None, help="output directory (default: ./wmrjax-runs/pareto-<time>)"
@@ -114,15 +117,15 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if any(not weight >= 0 for weight in args.weights):
         parser.error(f"--weights must be >= 0, got {args.weights}")
-    if not args.weight_worse >= 0:
-        parser.error(f"--weight-worse must be >= 0, got {args.weight_worse}")
+    if not (math.isfinite(args.weight_no_worse) and args.weight_no_worse >= 0):
+        parser.error(f"--weight-no-worse must be finite and >= 0, got {args.weight_no_worse}")
     out = output_dir(args.out, "pareto")
     default_weight = optimize.DEFAULTS["weight_rms_torque"]
 
     points, references = [], None
     for weight in args.weights:
         tuner_args = [*(QUICK if args.quick else []), "--weight-rms-torque", str(weight)]
-        tuner_args += ["--weight-worse", str(args.weight_worse)]
+        tuner_args += ["--weight-no-worse", str(args.weight_no_worse)]
         tuner_args += ["--no-plots", "--out", str(out / f"weight_{weight:g}")]
         if not args.compile_cache:
             tuner_args.append("--no-compile-cache")
@@ -135,7 +138,12 @@ def main(argv=None) -> dict:
             }
         )
         references = references or reference_points(result)
-    report = {"points": points, "references": references, "default_weight": default_weight}
+    report = {
+        "points": points,
+        "references": references,
+        "default_weight": default_weight,
+        "weight_no_worse": args.weight_no_worse,
+    }
     (out / "pareto.json").write_text(json.dumps(report, indent=2) + "\n")
     plot(out / "pareto.png", points, references, default_weight)
     for p in points:

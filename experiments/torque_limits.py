@@ -22,7 +22,11 @@ plant's slip coupling Q γ̈ of (12) absorbs with no torque (`slip_drift`). Only
 σ > 0 brings the target towards the axle. A scenario whose forward drift exceeds
 C - zeta1_min, or whose heading drift turns the target onto the axle line, is
 out of reach for such a controller. The Coriolis and lateral couplings are
-neglected: an estimate, not a proof. Writes torque_limits.json and prints both
+neglected: an estimate, not a proof, and an optimistic one in two ways. It
+ignores the lateral slip η̇, which, once faster than the target, leaves no
+heading that holds P on it (the robot must keep turning). And it lets Q γ̈
+absorb part of a hard slip step (ramp 0), whose acceleration has no impulse
+here (`wmrjax.SlipProfile`). Writes torque_limits.json and prints both
 tables.
 """
 

@@ -7,6 +7,7 @@ import pytest
 
 import wmrjax as w
 from tuning.objective import (
+    WORSE_MARGIN,
     Floors,
     Objective,
     RolloutSettings,
@@ -123,20 +124,23 @@ def test_batch_objective_mixes_the_mean_and_the_worst():
     )
 
 
-def test_worse_penalty_counts_only_metrics_worse_on_average():
+def test_worse_penalty_counts_each_metric_from_its_margin_below_the_start():
     ones = jnp.ones(4)
+    cushion = 1.0 - WORSE_MARGIN  # 0.99: every metric counts from 1 % better than the start
     terms = Terms(
-        transient=jnp.array([1.2, 0.9, 1.0, 0.94]),  # mean 1.01: 1 % worse
-        tracking=jnp.array([0.5, 0.7, 1.5, 0.9]),  # mean 0.9: better on average
-        settled=ones,  # equal: no penalty
+        transient=jnp.array([1.2, 0.9, 1.0, 0.94]),  # mean 1.01
+        tracking=jnp.array([0.5, 0.7, 1.3, 0.9]),  # mean 0.85: below the cushion
+        settled=ones,  # the start itself: counts its margin
         rms_torque=jnp.array([1.1, 1.0, 1.0, 1.1]),  # mean 1.05
         peak_torque=0.8 * ones,
-        divergence=jnp.array([0.0, 3.0, 0.0, 0.0]),  # not a metric: its own term
+        divergence=jnp.array([0.0, 5.0, 0.0, 0.0]),  # mean 1.25, not a metric: its own term
     )
-    np.testing.assert_allclose(worse_penalty(terms), 0.01 + 0.05, rtol=1e-12)
+    expected = (1.01 - cushion) + (1.0 - cushion) + (1.05 - cushion)
+    np.testing.assert_allclose(worse_penalty(terms), expected, rtol=1e-12)
     g = jax.grad(lambda t: worse_penalty(terms._replace(transient=t)))(terms.transient)
     np.testing.assert_allclose(g, 0.25, rtol=1e-12)  # d mean / d each of 4
-    assert float(worse_penalty(terms._replace(transient=0.9 * ones, rms_torque=ones))) == 0.0
+    better = terms._replace(transient=0.9 * ones, settled=0.9 * ones, rms_torque=0.98 * ones)
+    assert float(worse_penalty(better)) == 0.0
 
 
 def test_objective_value_adds_the_worse_penalty(pair):
@@ -146,9 +150,9 @@ def test_objective_value_adds_the_worse_penalty(pair):
     plain = batch_objective(scenario_scores(terms, Weights()), Weights())
     value, _ = objective_value(costs["g1"], costs["g0"], objective)
     penalty = float(worse_penalty(terms))
-    assert penalty > 0  # g1 is worse than the paper's gains in some metric on average
-    np.testing.assert_allclose(value, plain + Weights().worse * penalty, rtol=1e-12)
-    none = objective._replace(weights=Weights(worse=0.0))
+    assert penalty > 0  # g1 is not 1 % better than the paper's gains in every metric
+    np.testing.assert_allclose(value, plain + Weights().no_worse * penalty, rtol=1e-12)
+    none = objective._replace(weights=Weights(no_worse=0.0))
     np.testing.assert_allclose(objective_value(costs["g1"], costs["g0"], none)[0], plain)
 
 

@@ -6,9 +6,9 @@ torque, divergence). Each metric is divided by its value for the initial gains
 on the same scenario, so that each term is 1 at the start whatever its units
 and size, and the weights say how much a 1 % change of each is worth. The
 batch objective mixes the mean over scenarios with the mean of the worst ones
-(CVaR), so that no scenario is sacrificed for the mean, and adds a penalty on
-every metric whose batch mean is worse than the initial gains', so that no
-metric is sacrificed for the others.
+(CVaR), so that no scenario is sacrificed for the mean, and adds a soft
+penalty on every metric whose batch mean is worse than the initial gains', so
+that a metric is not given up lightly for the others.
 """
 
 from typing import NamedTuple
@@ -38,9 +38,10 @@ class Weights(NamedTuple):
     The defaults are the balanced point of a measured trade-off (README, "What
     the tuner optimises"): the approach (transient) and the RMS torque pull
     against each other, so both weigh most; tracking under slip, the settled
-    error and the peak torque then improve with them. `worse` turns "no metric
-    worse than the initial gains" into a penalty: the weighted sum alone lets a
-    1 % worse approach pay for a 30 % better tracking under slip.
+    error and the peak torque then improve with them. `no_worse` makes "no
+    metric worse than the initial gains" a soft constraint: at 10, each 1 % by
+    which a metric's batch mean falls short of 1 % better than the start costs
+    0.1 more, as much as 6.7 % of tracking under slip is worth.
 
     Fields:
         transient: ∫‖e‖²dt before `CostConfig.error_start` (the approach to the target).
@@ -54,8 +55,9 @@ class Weights(NamedTuple):
         worst: the share of the batch objective given to the mean of the worst
             scenarios (CVaR); 0 for the plain mean.
         worst_fraction: the fraction of the batch that counts as the worst.
-        worse: per unit of each metric's batch mean term above 1, i.e. worse
-            than the initial gains' on average (`worse_penalty`); 0 for none.
+        no_worse: per unit of each metric's batch mean term above 1 - WORSE_MARGIN,
+            i.e. less than 1 % better than the initial gains' (`worse_penalty`);
+            0 for none.
     """
 
     transient: float = 3.0
@@ -66,7 +68,7 @@ class Weights(NamedTuple):
     divergence: float = 20.0
     worst: float = 0.5
     worst_fraction: float = 0.25
-    worse: float = 10.0
+    no_worse: float = 10.0
 
 
 class Floors(NamedTuple):
@@ -144,13 +146,18 @@ def batch_objective(scores: Array, weights: Weights) -> Array:
 
 
 METRIC_TERMS = ("transient", "tracking", "settled", "rms_torque", "peak_torque")
+# the penalty counts from a batch mean of 1 - WORSE_MARGIN: a cushion for held-out
+# scenarios, and a kink away from the start, where every mean is 1 up to rounding
+WORSE_MARGIN = 0.01
 
 
 def worse_penalty(terms: Terms) -> Array:
-    """Σ over the five metrics of max(0, batch mean of its term - 1): how much worse
-    than the initial gains they are on average; 0 while none is (divergence has
-    its own term)."""
-    return sum(jax.nn.relu(jnp.mean(getattr(terms, name)) - 1.0) for name in METRIC_TERMS)
+    """Σ over the five metrics of max(0, batch mean of its term - (1 - WORSE_MARGIN)):
+    how far they fall short of WORSE_MARGIN better than the initial gains, on
+    average; 0 once every one is that much better (divergence has its own term)."""
+    return sum(
+        jax.nn.relu(jnp.mean(getattr(terms, name)) - (1.0 - WORSE_MARGIN)) for name in METRIC_TERMS
+    )
 
 
 def batch_costs(
@@ -182,11 +189,11 @@ class Objective(NamedTuple):
 
 def objective_value(costs: Costs, reference: Costs, objective: Objective):
     """(batch objective, per-scenario Terms) of a batch's `Costs` against its reference:
-    `batch_objective` of the scores plus `Weights.worse` × `worse_penalty`."""
+    `batch_objective` of the scores plus `Weights.no_worse` × `worse_penalty`."""
     terms = normalised_terms(costs, reference, objective.settings.t_final, objective.floors)
     weights = objective.weights
     loss = batch_objective(scenario_scores(terms, weights), weights)
-    return loss + weights.worse * worse_penalty(terms), terms
+    return loss + weights.no_worse * worse_penalty(terms), terms
 
 
 def batch_loss(theta: Array, scenarios: Scenario, reference: Costs, objective: Objective):

@@ -102,7 +102,8 @@ WEIGHT_HELP = {  # tuning.objective.Weights: each term is 1 for the initial gain
     "divergence": "weight of (|ζ1| barrier + horizon lost to divergence) / t_final",
     "worst": "share of the batch objective given to the mean of the worst scenarios",
     "worst_fraction": "fraction of the batch that counts as the worst",
-    "worse": "weight of each metric's batch mean term above 1 (worse than the initial gains)",
+    "no_worse": "weight of the penalty on each metric's batch mean term above 0.99, i.e. "
+    "less than 1 % better than the initial gains' (a soft constraint)",
 }
 
 
@@ -455,6 +456,7 @@ def parse_args(argv=None, parser: argparse.ArgumentParser | None = None) -> argp
         if not saved.is_file():
             parser.error(f"--resume: {args.out} holds no run to continue (no config.json)")
         values = _read_config(parser, str(saved), "--resume")
+        values.setdefault("weight_no_worse", 0.0)  # a run started before the penalty existed
         args = argparse.Namespace(**{**DEFAULTS, **values, "resume": True, "out": args.out})
     args.ranges = _ranges(parser, args.ranges)
     _check_args(parser, args)

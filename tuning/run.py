@@ -51,7 +51,7 @@ from wmrjax import (
 from wmrjax.devices import replicate
 
 DT_CHECK_TOLERANCE = 0.02  # relative change of an average metric at dt/4 that flags an artefact
-REACH_TOLERANCE = 0.02  # "reached the other's best" means within 2 % of it
+REACH_TOLERANCE = 0.02  # the comparison also times "within 2 % of the other's best"
 
 
 def objective_of(args) -> Objective:
@@ -100,8 +100,8 @@ def _methods(args, objective, bounds):
 
 
 def _reach(history: list[dict], target: float, tolerance: float) -> dict | None:
-    """Rollouts and seconds at the first held-out evaluation within `tolerance`
-    (relative) of target; None if none is."""
+    """Rollouts, seconds and iteration at the first held-out evaluation at or below
+    target·(1 + tolerance); None if there is none."""
     for row in history:
         if "heldout_loss" in row and row["heldout_loss"] <= target * (1 + tolerance):
             return {
@@ -113,17 +113,17 @@ def _reach(history: list[dict], target: float, tolerance: float) -> dict | None:
 
 
 def _reach_both(history: list[dict], target: float) -> dict:
-    """`_reach` within REACH_TOLERANCE and exactly."""
+    """`_reach` within REACH_TOLERANCE of target, and at or below it ("reached")."""
     return {
         "within_tolerance": _reach(history, target, REACH_TOLERANCE),
-        "exact": _reach(history, target, 0.0),
+        "reached": _reach(history, target, 0.0),
     }
 
 
 def compare_tuners(histories: dict[str, list[dict]]) -> dict:
     """Each tuner's best held-out loss, and the wall time (rollouts, iteration) at which
-    each tuner first reaches the other's best and its own, within REACH_TOLERANCE and
-    exactly. histories: the "gradient" and "cmaes" rows of `tuning.harness.run`."""
+    each tuner first reaches the other's best and its own: within REACH_TOLERANCE, and
+    at or below it. histories: the "gradient" and "cmaes" rows of `tuning.harness.run`."""
     best = {name: _best_heldout(h) for name, h in histories.items()}
     return {
         "best_heldout": best,
@@ -143,10 +143,12 @@ def _format_comparison(comparison: dict) -> str:
         def at(r):
             return "never" if r is None else f"{r['elapsed_s']:.1f} s (iteration {r['iteration']})"
 
-        return f"within {tol}: {at(reach['within_tolerance'])}; exactly: {at(reach['exact'])}"
+        return f"within {tol}: {at(reach['within_tolerance'])}; reached: {at(reach['reached'])}"
 
-    lines = [f"comparison: best held-out loss gradient {best['gradient']:.4f}, "
-             f"cmaes {best['cmaes']:.4f}; wall time to reach"]
+    lines = [
+        f"comparison: best held-out loss gradient {best['gradient']:.4f}, "
+        f"cmaes {best['cmaes']:.4f}; wall time to reach"
+    ]
     for who, key, whose in (
         ("gradient", "gradient_to_reach_cmaes_best", "cmaes's best"),
         ("cmaes", "own_best_at", "its own best"),
