@@ -7,8 +7,8 @@ on the same scenario, so that each term is 1 at the start whatever its units
 and size, and the weights say how much a 1 % change of each is worth. The
 batch objective mixes the mean over scenarios with the mean of the worst ones
 (CVaR), so that no scenario is sacrificed for the mean, and adds a soft
-penalty on every metric whose batch mean is worse than the initial gains', so
-that a metric is not given up lightly for the others.
+penalty on every metric whose batch mean is not at least 1 % better than the
+initial gains', so that a metric is not given up lightly for the others.
 """
 
 from typing import NamedTuple

@@ -12,9 +12,10 @@ users measure (`wmrjax.Costs`): ∫‖e‖²dt in the transient (before
 torque, each divided by its value for the initial gains on the same scenario,
 plus a divergence term; the batch objective mixes the mean score with the
 mean of the worst scenarios and adds a penalty on each metric whose batch
-mean is worse than the initial gains' (tuning.objective). Reports every metric before
-and after on held-out scenarios (named ones, several outside the training
-ranges, and drawn ones), at dt and dt/4. Everything is written to --out.
+mean is not at least 1 % better than the initial gains' (tuning.objective).
+Reports every metric before and after on held-out scenarios (named ones,
+several outside the training ranges, and drawn ones), at dt and dt/4.
+Everything is written to --out.
 """
 
 import argparse
@@ -103,7 +104,7 @@ WEIGHT_HELP = {  # tuning.objective.Weights: each term is 1 for the initial gain
     "worst": "share of the batch objective given to the mean of the worst scenarios",
     "worst_fraction": "fraction of the batch that counts as the worst",
     "no_worse": "weight of the penalty on each metric's batch mean term above 0.99, i.e. "
-    "less than 1 % better than the initial gains' (a soft constraint)",
+    "less than 1 %% better than the initial gains' (a soft constraint)",
 }
 
 
