@@ -26,8 +26,9 @@ def output_dir(given: str | None, name: str) -> Path:
     return out
 
 
-def load_gains(parser: argparse.ArgumentParser, path: str | None):
-    """The `Gains` of a JSON file (None for None); a bad file is a usage error."""
+def load_gains(parser: argparse.ArgumentParser, path: str | None, option: str = "--gains"):
+    """The `Gains` of a JSON file (None for None); a bad file is a usage error that
+    names `option`, the flag that gave the path."""
     if path is None:
         return None
     from wmrjax import Gains
@@ -35,4 +36,4 @@ def load_gains(parser: argparse.ArgumentParser, path: str | None):
     try:
         return Gains.load(path)
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        parser.error(f"--gains {path}: {exc}")
+        parser.error(f"{option} {path}: {exc}")

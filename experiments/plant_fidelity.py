@@ -139,7 +139,7 @@ def main(argv=None) -> dict:
         "fl Gains.paper()": ("fl", w.Gains.paper()),
     }
     for plant in PLANTS:
-        gains = load_gains(parser, getattr(args, f"tuned_on_{plant}"))
+        gains = load_gains(parser, getattr(args, f"tuned_on_{plant}"), f"--tuned-on-{plant}")
         if gains is not None:
             cases[f"robust tuned on {plant}"] = ("robust", gains)
     names, heldout = heldout_set(1000, args.heldout_size, w.SampleRanges())

@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from experiments.common import output_dir, start_jax
+from experiments.common import load_gains, output_dir, start_jax
 from tuning.outputs import write_json
 from wmrjax.compile_cache import add_compile_cache_flag
 
@@ -132,8 +132,6 @@ def format_tables(rows: list[dict], bounds: dict, names: list[str]) -> str:
 
 def _tuned(parser, specs: list[str], limits: list[float]) -> dict:
     """{limit: Gains} from LIMIT=FILE specs; a malformed one is a usage error."""
-    from wmrjax import Gains
-
     tuned = {}
     for spec in specs:
         limit, _, path = spec.partition("=")
@@ -145,10 +143,7 @@ def _tuned(parser, specs: list[str], limits: list[float]) -> dict:
             parser.error(f"--tuned {spec!r}: expected LIMIT=FILE, for example 20=run/gains.json")
         if value not in limits:
             parser.error(f"--tuned {spec!r}: {value:g} N·m is not among --limits {limits}")
-        try:
-            tuned[value] = Gains.load(path)
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            parser.error(f"--tuned {spec!r}: {exc}")
+        tuned[value] = load_gains(parser, path, "--tuned")
     return tuned
 
 
