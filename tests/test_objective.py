@@ -7,6 +7,8 @@ import pytest
 
 import wmrjax as w
 from tuning.objective import (
+    METRIC_TERMS,
+    STIFFNESS_FROM,
     WORSE_MARGIN,
     Floors,
     Objective,
@@ -18,10 +20,12 @@ from tuning.objective import (
     batch_objective,
     normalised_terms,
     objective_value,
+    reference_settings,
     scenario_scores,
     worse_penalty,
 )
 from tuning.params import to_gains, to_vector
+from wmrjax.stiffness import RK4_REAL_LIMIT
 
 T, DT = 2.0, 1e-3
 COST = w.CostConfig(error_start=0.5, settle=1.0)
@@ -83,11 +87,34 @@ def test_terms_against_hand_computed_values(pair):
     np.testing.assert_array_equal(terms.divergence, 0.0)
     # the reference against itself (no floors): every term is 1, the score is the weights' sum
     own = normalised_terms(costs["g0"], costs["g0"], T, Floors(error=0.0, settled=0.0, torque=0.0))
-    for value in own[:-1]:
-        np.testing.assert_allclose(value, 1.0, rtol=1e-12)
+    for name in METRIC_TERMS:
+        np.testing.assert_allclose(getattr(own, name), 1.0, rtol=1e-12)
+    np.testing.assert_array_equal(own.stiffness, 0.0)  # 2 s: Ŷ is still small
     weights = Weights()
     total = sum(weights[:5])
     np.testing.assert_allclose(scenario_scores(own, weights), total, rtol=1e-12)
+
+
+def test_the_stiffness_term_is_a_hinge_from_its_cushion_to_rk4s_limit(pair):
+    _, _, costs, _ = pair
+    c = costs["g0"]
+    values = jnp.array([1.0, STIFFNESS_FROM, (STIFFNESS_FROM + RK4_REAL_LIMIT) / 2])
+    stiff = jax.tree.map(lambda x: x[jnp.array([0, 0, 0])], c)._replace(stiffness=values)
+    terms = normalised_terms(stiff, stiff, T, Floors())
+    np.testing.assert_allclose(terms.stiffness, [0.0, 0.0, 0.5], atol=1e-12)
+    at_limit = normalised_terms(
+        stiff._replace(stiffness=jnp.full(3, RK4_REAL_LIMIT)), stiff, T, Floors()
+    )
+    np.testing.assert_allclose(at_limit.stiffness, 1.0, rtol=1e-12)
+    slope = jax.grad(
+        lambda x: normalised_terms(stiff._replace(stiffness=x), stiff, T, Floors()).stiffness.sum()
+    )
+    np.testing.assert_allclose(slope(values), [0.0, 0.0, 1 / (RK4_REAL_LIMIT - STIFFNESS_FROM)])
+
+
+def test_references_are_rolled_out_at_a_quarter_of_the_step():
+    settings = RolloutSettings(1e-3, 20.0, adaptation="bounded")
+    assert reference_settings(settings) == settings._replace(dt=2.5e-4)
 
 
 def test_floors_and_divergence():
@@ -134,6 +161,7 @@ def test_worse_penalty_counts_each_metric_from_its_margin_below_the_start():
         rms_torque=jnp.array([1.1, 1.0, 1.0, 1.1]),  # mean 1.05
         peak_torque=0.8 * ones,
         divergence=jnp.array([0.0, 5.0, 0.0, 0.0]),  # mean 1.25, not a metric: its own term
+        stiffness=jnp.array([0.0, 0.0, 3.0, 0.0]),  # nor is this
     )
     expected = (1.01 - cushion) + (1.0 - cushion) + (1.05 - cushion)
     np.testing.assert_allclose(worse_penalty(terms), expected, rtol=1e-12)

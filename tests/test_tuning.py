@@ -259,8 +259,8 @@ def test_bad_arguments_are_one_error_line_and_status_2(tmp_path, capsys, make_ar
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 7 is open: this 6 s run improves every average except the RMS torque "
-    "(+0.5 %, with a 2.6 % dt/4 artefact); the default 20 s run meets every target on "
+    reason="issue 7 is open: this 6 s, 12-step run improves every average except the RMS "
+    "torque (+2.9 % at dt/4, no artefact); the default 20 s run meets every target on "
     "seeds 0 and 2; strict, so the test fails once a change meets the target here",
 )
 def test_a_small_run_improves_every_heldout_metric(tmp_path):

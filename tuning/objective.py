@@ -9,6 +9,8 @@ batch objective mixes the mean over scenarios with the mean of the worst ones
 (CVaR), so that no scenario is sacrificed for the mean, and adds a soft
 penalty on every metric whose batch mean is not at least 1 % better than the
 initial gains', so that a metric is not given up lightly for the others.
+A stiffness term keeps the inner loop integrable at the rollout's step: past
+RK4's limit the torque chatters at dt and the gradient follows the chatter.
 """
 
 from typing import NamedTuple
@@ -20,6 +22,7 @@ from jax import Array
 from tuning.params import to_gains
 from wmrjax import CostConfig, Costs, Gains, Scenario, tracking_cost_batch
 from wmrjax.layers import safe_sqrt
+from wmrjax.stiffness import RK4_REAL_LIMIT
 
 
 class RolloutSettings(NamedTuple):
@@ -32,6 +35,18 @@ class RolloutSettings(NamedTuple):
     plant: str = "paper"  # the robot's dynamics
 
 
+def reference_settings(settings: RolloutSettings) -> RolloutSettings:
+    """The settings of the references (the initial gains' `Costs`): dt/4.
+
+    At the tuner's dt the initial gains chatter on some scenarios (`Costs.stiffness`
+    past RK4's limit: 6 of seed 0's 64 training scenarios), which inflates their
+    torque; a tuned rollout that merely stopped chattering then looked better than
+    it is (on that pool, 4 % in RMS torque). Converged references count real changes
+    only, and are the "before" of the report's dt/4 check.
+    """
+    return settings._replace(dt=settings.dt / 4)
+
+
 class Weights(NamedTuple):
     """Weights of the normalised terms of one scenario's score, and of the worst scenarios.
 
@@ -39,9 +54,11 @@ class Weights(NamedTuple):
     the tuner optimises"): the approach (transient) and the RMS torque pull
     against each other, so both weigh most; tracking under slip, the settled
     error and the peak torque then improve with them. `no_worse` makes "no
-    metric worse than the initial gains" a soft constraint: at 10, each 1 % by
+    metric worse than the initial gains" a soft constraint: at 30, each 1 % by
     which a metric's batch mean falls short of 1 % better than the start costs
-    0.1 more, as much as 6.7 % of tracking under slip is worth.
+    0.3 more, as much as 20 % of tracking under slip is worth. `stiffness`
+    keeps the gains integrable at the rollout's step (and a digital controller
+    at that period stable): at 0.3, a scenario at RK4's limit costs 0.3.
 
     Fields:
         transient: ∫‖e‖²dt before `CostConfig.error_start` (the approach to the target).
@@ -58,6 +75,8 @@ class Weights(NamedTuple):
         no_worse: per unit of each metric's batch mean term above 1 - WORSE_MARGIN,
             i.e. less than 1 % better than the initial gains' (`worse_penalty`);
             0 for none.
+        stiffness: per unit of the stiffness term (`Terms`): 0 up to
+            STIFFNESS_FROM, 1 at RK4's limit; not normalised.
     """
 
     transient: float = 3.0
@@ -68,7 +87,8 @@ class Weights(NamedTuple):
     divergence: float = 20.0
     worst: float = 0.5
     worst_fraction: float = 0.25
-    no_worse: float = 10.0
+    no_worse: float = 30.0
+    stiffness: float = 0.3
 
 
 class Floors(NamedTuple):
@@ -96,6 +116,8 @@ class Terms(NamedTuple):
         rms_torque: rms_torque / its reference.
         peak_torque: peak_torque / its reference.
         divergence: (barrier + t_final - t_end) / t_final.
+        stiffness: max(0, Costs.stiffness - STIFFNESS_FROM) / (RK4_REAL_LIMIT -
+            STIFFNESS_FROM): 0 well inside RK4's limit, 1 at it.
     """
 
     transient: Array
@@ -104,6 +126,11 @@ class Terms(NamedTuple):
     rms_torque: Array
     peak_torque: Array
     divergence: Array
+    stiffness: Array
+
+
+# the stiffness term counts from this `Costs.stiffness` on: a cushion below RK4's limit
+STIFFNESS_FROM = 2.4
 
 
 def normalised_terms(costs: Costs, reference: Costs, t_final: float, floors: Floors) -> Terms:
@@ -129,6 +156,7 @@ def normalised_terms(costs: Costs, reference: Costs, t_final: float, floors: Flo
         rms_torque=safe_sqrt(costs.torque / torque_ref),
         peak_torque=ratio(costs.peak_torque, reference.peak_torque, floors.torque),
         divergence=(costs.barrier + t_final - costs.t_end) / t_final,
+        stiffness=jax.nn.relu(costs.stiffness - STIFFNESS_FROM) / (RK4_REAL_LIMIT - STIFFNESS_FROM),
     )
 
 

@@ -105,6 +105,8 @@ WEIGHT_HELP = {  # tuning.objective.Weights: each term is 1 for the initial gain
     "worst_fraction": "fraction of the batch that counts as the worst",
     "no_worse": "weight of the penalty on each metric's batch mean term above 0.99, i.e. "
     "less than 1 %% better than the initial gains' (a soft constraint)",
+    "stiffness": "weight of the inner loop's stiffness for the RK4 step, from 0 at "
+    "dt × rate = 2.4 to 1 at RK4's limit 2.785 (past it the torque chatters)",
 }
 
 
@@ -458,6 +460,7 @@ def parse_args(argv=None, parser: argparse.ArgumentParser | None = None) -> argp
             parser.error(f"--resume: {args.out} holds no run to continue (no config.json)")
         values = _read_config(parser, str(saved), "--resume")
         values.setdefault("weight_no_worse", 0.0)  # a run started before the penalty existed
+        values.setdefault("weight_stiffness", 0.0)  # or before the stiffness term
         args = argparse.Namespace(**{**DEFAULTS, **values, "resume": True, "out": args.out})
     args.ranges = _ranges(parser, args.ranges)
     _check_args(parser, args)

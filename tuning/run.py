@@ -30,6 +30,7 @@ from tuning.objective import (
     Weights,
     batch_costs,
     batch_loss,
+    reference_settings,
 )
 from tuning.outputs import (
     plot_losses,
@@ -166,12 +167,12 @@ def _best_heldout(history: list[dict]) -> float:
 
 def _training_batches(args, ranges: SampleRanges, gains0: Gains, objective: Objective):
     """train_batch(iteration) -> `Batch`: a draw without replacement from a fixed pool of
-    `pool_size` scenarios whose reference costs are computed once."""
+    `pool_size` scenarios whose reference costs (at dt/4) are computed once."""
     key = jax.random.PRNGKey(args.seed)
     pool = limited(args, sample_scenarios(key, args.pool_size, ranges))
     # gains0 closed over (a compile-time constant): passed as an argument, as `costs_of`
     # does, it changes the last bits of the references, and the tuned gains with them
-    cost, settings = objective.cost, objective.settings
+    cost, settings = objective.cost, reference_settings(objective.settings)
     reference = jax.jit(lambda sc: batch_costs(gains0, sc, cost, settings))(pool)
 
     def train_batch(iteration):
@@ -238,7 +239,8 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
     ranges = SampleRanges(**{k: tuple(v) for k, v in args.ranges.items()})
     names, heldout = heldout_set(heldout_seed, args.heldout_size, ranges)
     heldout = limited(args, heldout)
-    reference = costs_of(gains0, heldout, objective)
+    fine_settings = reference_settings(objective.settings)  # also the dt/4 check's step
+    reference = costs_of(gains0, heldout, objective, fine_settings)
     train_batch = _training_batches(args, ranges, gains0, objective)
 
     evaluations = {}  # theta bytes -> evaluation: the harness and the report ask for the same ones
@@ -270,8 +272,7 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
         )
         histories[method.name], finals[method.name] = history, theta
 
-    fine_settings = objective.settings._replace(dt=args.dt / 4)
-    fine_before = user_metrics(costs_of(gains0, heldout, objective, fine_settings))
+    fine_before = user_metrics(reference)
     fl_before = user_metrics(costs_of(gains0, heldout, objective, controller="fl"))
     paper = limited(args, paper_scenario())
     paper_before = paper_run(gains0, paper, objective.settings) if args.plots else None

@@ -64,6 +64,10 @@ class Costs(NamedTuple):
         peak_torque: N·m, max |τ_R|, |τ_L| over the samples before t_end.
         max_error_settled: m, max ‖e‖ over the samples from CostConfig.settle
             to t_end; NaN if that window is empty (settle ≥ t_end).
+        stiffness: dt × the fastest rate of the inner loop at the last healthy
+            state (`wmrjax.stiffness.step_stiffness`; Ŷ is largest there, its
+            laws only raise it); above `RK4_REAL_LIMIT` (2.785) the step is too
+            long for these gains and the torque chatters.
         t_end: s, the end of the window the integrals cover.
         diverged: bool.
         t_diverged: s, when the first limit was crossed (interpolated between
@@ -80,6 +84,7 @@ class Costs(NamedTuple):
     rms_torque: Array
     peak_torque: Array
     max_error_settled: Array
+    stiffness: Array
     t_end: Array
     diverged: Array
     t_diverged: Array
@@ -107,6 +112,7 @@ class Totals(NamedTuple):
         barrier: s.
         peak_torque: N·m.
         max_error_sq_settled: m², max ‖e‖² from settle on; 0 while none is sampled.
+        stiffness: as in `Costs`.
     """
 
     error: Array
@@ -115,6 +121,7 @@ class Totals(NamedTuple):
     barrier: Array
     peak_torque: Array
     max_error_sq_settled: Array
+    stiffness: Array
 
 
 def integrated_costs(totals: Totals, cost: CostConfig, t_final, t_diverged, status) -> Costs:
@@ -143,6 +150,7 @@ def integrated_costs(totals: Totals, cost: CostConfig, t_final, t_diverged, stat
         rms_torque=rms(torque, t_end),
         peak_torque=totals.peak_torque,
         max_error_settled=jnp.where(settled, safe_sqrt(totals.max_error_sq_settled), jnp.nan),
+        stiffness=totals.stiffness,
         t_end=t_end,
         diverged=diverged,
         t_diverged=t_diverged,

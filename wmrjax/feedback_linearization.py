@@ -12,7 +12,7 @@ from wmrjax.control import AdaptiveGains, ControlOutput
 from wmrjax.gains import Gains
 from wmrjax.kinematic_law import velocity_command_and_rate
 from wmrjax.plant import heading
-from wmrjax.robot import RobotParams, coriolis_force, mass_apply
+from wmrjax.robot import RobotParams, coriolis_force, mass_apply, mass_matrix
 from wmrjax.signals import TargetState
 
 
@@ -35,3 +35,9 @@ def control(
         model, wheel_speed, wheel_speed
     )
     return ControlOutput(torque, AdaptiveGains(zero, zero), e, s)
+
+
+def inner_gain(gains: Gains, adaptive: AdaptiveGains, model: RobotParams) -> Array:
+    """∂τ/∂s of `control` at s = 0, (2, 2) N·m·s/rad: M̂ diag(K) (`wmrjax.stiffness`)."""
+    del adaptive  # FL has no adaptive gains
+    return mass_matrix(model) * gains.k[None, :]

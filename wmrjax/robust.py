@@ -114,3 +114,13 @@ def control(
         torque, frozen = scale_into_limit(torque, model.torque_limit)
         gamma_rate, y_rate = (jnp.where(frozen, 0.0, rate) for rate in (gamma_rate, y_rate))
     return ControlOutput(torque, AdaptiveGains(gamma_rate, y_rate), e, s)
+
+
+def inner_gain(gains: Gains, adaptive: AdaptiveGains, model: RobotParams) -> Array:
+    """∂τ/∂s of `control` at s = 0, (2, 2) N·m·s/rad: diag(K) + (Ŷ/κ)·I.
+
+    Both layer variants give Ŷ/κ there; the gain of the outer law through v̇_c
+    and the torque limit are left out (`wmrjax.stiffness`).
+    """
+    del model  # the robust torque law's gain on s does not involve M̂
+    return jnp.diag(gains.k) + adaptive.y_hat / gains.kappa * jnp.eye(2, dtype=gains.k.dtype)

@@ -41,10 +41,12 @@ from wmrjax.robot import RobotParams
 from wmrjax.saturation import SATURATIONS
 from wmrjax.scenario import Scenario
 from wmrjax.signals import Signals, rk4_node_signals, signals_at
+from wmrjax.stiffness import step_stiffness
 from wmrjax.validation import check_call
 
 BLOCK_STEPS = 100  # steps whose time-only signals are evaluated together (and recomputed together)
 CONTROLLERS = {"robust": robust.control, "fl": feedback_linearization.control}
+INNER_GAINS = {"robust": robust.inner_gain, "fl": feedback_linearization.inner_gain}
 
 
 def control_law(controller: str, layers: str, adaptation: str):
@@ -301,6 +303,9 @@ def _rollout(
             barrier=final.barrier,
             peak_torque=final.peak_torque,
             max_error_sq_settled=final.max_error_sq_settled,
+            stiffness=step_stiffness(
+                INNER_GAINS[controller](gains, final.y.adaptive, model), scenario.robot, dt
+            ),
         )
         return integrated_costs(totals, cost, t_final, final.t_diverged, final.status)
     diverged = final.status != 0
