@@ -137,6 +137,23 @@ def test_floors_and_divergence():
     assert all(np.all(np.isfinite(x)) for x in terms)
 
 
+def test_a_scenario_whose_reference_diverged_is_scored_by_divergence_alone(pair):
+    _, _, costs, _ = pair
+    healthy = costs["g1"]
+    lost = costs["g0"]._replace(  # a reference lost at 0.3 s: its integrals are short
+        diverged=jnp.array([True, False]), t_end=jnp.array([0.3, T]), error=jnp.array([0.0, 0.1])
+    )
+    terms = normalised_terms(healthy, lost, T, Floors())
+    for name in METRIC_TERMS:  # no yardstick: neutral, however the tuned rollout tracks
+        assert float(getattr(terms, name)[0]) == 1.0
+    np.testing.assert_allclose(terms.tracking[1], healthy.error[1] / 0.1, rtol=1e-12)
+    np.testing.assert_allclose(terms.divergence, healthy.barrier / T, rtol=1e-12)
+    grad = jax.grad(
+        lambda e: normalised_terms(healthy._replace(error=e), lost, T, Floors()).tracking.sum()
+    )(healthy.error)
+    np.testing.assert_allclose(grad, [0.0, 10.0], rtol=1e-12)
+
+
 def test_batch_objective_mixes_the_mean_and_the_worst():
     scores = jnp.array([1.0, 5.0, 2.0, 4.0, 3.0, 0.5, 7.0, 1.5])
     weights = Weights(worst=0.5, worst_fraction=0.25)  # the worst 2 of 8: 7 and 5

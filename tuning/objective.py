@@ -138,10 +138,18 @@ def normalised_terms(costs: Costs, reference: Costs, t_final: float, floors: Flo
 
     A settled error that is undefined (the rollout diverged before `settle`)
     counts as its reference: the divergence term charges that rollout instead.
+    Where the reference itself diverged, its integrals and maxima cover a
+    shorter window and are no yardstick (a rollout that tracks the whole run
+    would score its ∫‖e‖² from 3 s against a floor): the five metric terms are
+    1 there, and the divergence term alone scores the scenario, so saving it
+    pays `Weights.divergence` × the share of the horizon saved.
     """
 
     def ratio(value, ref, floor):
         return value / jnp.maximum(ref, floor)
+
+    def metric(term):  # neutral where the reference diverged
+        return jnp.where(reference.diverged, 1.0, term)
 
     settled = jnp.where(jnp.isfinite(costs.max_error_settled), costs.max_error_settled, 0.0)
     settled_ref = jnp.where(
@@ -150,11 +158,11 @@ def normalised_terms(costs: Costs, reference: Costs, t_final: float, floors: Flo
     settled_term = ratio(settled, settled_ref, floors.settled)
     torque_ref = jnp.maximum(reference.torque, floors.torque**2 * t_final)
     return Terms(
-        transient=ratio(costs.transient_error, reference.transient_error, floors.error),
-        tracking=ratio(costs.error, reference.error, floors.error),
-        settled=jnp.where(jnp.isfinite(costs.max_error_settled), settled_term, 1.0),
-        rms_torque=safe_sqrt(costs.torque / torque_ref),
-        peak_torque=ratio(costs.peak_torque, reference.peak_torque, floors.torque),
+        transient=metric(ratio(costs.transient_error, reference.transient_error, floors.error)),
+        tracking=metric(ratio(costs.error, reference.error, floors.error)),
+        settled=metric(jnp.where(jnp.isfinite(costs.max_error_settled), settled_term, 1.0)),
+        rms_torque=metric(safe_sqrt(costs.torque / torque_ref)),
+        peak_torque=metric(ratio(costs.peak_torque, reference.peak_torque, floors.torque)),
         divergence=(costs.barrier + t_final - costs.t_end) / t_final,
         stiffness=jax.nn.relu(costs.stiffness - STIFFNESS_FROM) / (RK4_REAL_LIMIT - STIFFNESS_FROM),
     )
