@@ -215,3 +215,32 @@ def test_objective_gradient_is_finite_and_moves_every_gain(pair):
     assert np.all(np.abs(np.asarray(grad)) > 0)
     np.testing.assert_allclose(jax.jacfwd(loss)(theta), grad, rtol=1e-7, atol=1e-12)
     assert to_gains(theta).lam.shape == (2,)
+
+
+@pytest.mark.slow  # 45 s, most of it compiling the forward-mode update
+def test_the_gradient_tuner_returns_the_mean_of_its_last_iterates(pair):
+    from tuning.gradient import gradient_method
+    from tuning.objective import Batch
+    from tuning.run import average_start
+
+    assert average_start(40, 0.75) == 11 and average_start(40, 0.0) is None
+    assert average_start(3, 0.01) == 3  # at least the last iterate
+    scenarios = pair[0]
+    objective = Objective(COST, RolloutSettings(DT, 0.6), Weights(), Floors())
+    method = gradient_method(
+        objective,
+        learning_rate=0.1,
+        clip_norm=1.0,
+        bounds=None,
+        decay_steps=4,
+        grad_mode="fwd",
+        average_from=3,
+    )
+    reference = batch_costs(w.Gains.paper(), scenarios, COST, RolloutSettings(DT, 0.6))
+    batch = Batch(scenarios, reference)
+    state, iterates = method.init(to_vector(w.Gains.paper())), []
+    for _ in range(4):
+        state, _ = method.step(state, batch)
+        iterates.append(np.asarray(state[0]))
+    np.testing.assert_allclose(method.params(state), np.mean(iterates[2:], axis=0), rtol=1e-12)
+    assert not np.allclose(iterates[2], iterates[3])  # the mean is not one of them

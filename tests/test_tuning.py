@@ -259,9 +259,9 @@ def test_bad_arguments_are_one_error_line_and_status_2(tmp_path, capsys, make_ar
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 7 is open: this 6 s, 12-step run improves every average except the RMS "
-    "torque (+2.9 % at dt/4, no artefact); the default 20 s run meets every target on "
-    "seeds 0 and 2; strict, so the test fails once a change meets the target here",
+    reason="issue 7 is open: this 6 s, 12-step run improves every average except the "
+    "settled error (+3.1 %) and the RMS torque (+4.0 %, at dt/4, no artefact); the default "
+    "20 s run meets every target on seeds 0 and 2; strict, so it fails once one passes here",
 )
 def test_a_small_run_improves_every_heldout_metric(tmp_path):
     args = ["--t-final", "6", "--error-start", "2", "--settle", "4", "--pool-size", "16"]

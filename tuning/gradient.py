@@ -63,8 +63,17 @@ def gradient_method(
     lr_final: float = 1.0,
     grad_mode: str = "rev",
     max_bad_steps: int = 1000,
+    average_from: int | None = None,
 ) -> Method:
-    """The default tuner as a `Method`; its state is (theta, optimizer state)."""
+    """The default tuner as a `Method`; its state is (theta, optimizer state, steps
+    taken, average of the iterates, how many it holds).
+
+    average_from: the returned gains are the mean of the log-gains after each
+    update from this one on (Polyak-Ruppert averaging: the iterates of a noisy
+    gradient scatter around the minimiser, and their mean is closer to it, and
+    less sensitive to where one unlucky batch left the last one); None: the
+    last iterate.
+    """
     optimizer = make_optimizer(learning_rate, clip_norm, max_bad_steps, decay_steps, lr_final)
     value_and_grad = loss_and_grad(objective, grad_mode)
 
@@ -76,8 +85,14 @@ def gradient_method(
         return theta, opt_state, loss, jnp.linalg.norm(grad), jnp.sum(costs.diverged)
 
     def step(state, batch):
-        theta, opt_state = state
+        if len(state) == 2:  # a checkpoint from before the averaging: the last iterate
+            state = (*state, 0, state[0], 0)
+        theta, opt_state, steps, mean, n_mean = state
         theta, opt_state, loss, grad_norm, n_div = update(theta, opt_state, batch)
+        steps += 1
+        if average_from is not None and steps >= average_from:
+            n_mean += 1
+            mean = theta if n_mean == 1 else mean + (theta - mean) / n_mean
         info = StepInfo(
             loss=float(loss),
             grad_norm=float(grad_norm),
@@ -85,11 +100,11 @@ def gradient_method(
             diverged=int(n_div),
             rollouts=int(jax.tree.leaves(batch.scenarios)[0].shape[0]),
         )
-        return (theta, opt_state), info
+        return (theta, opt_state, steps, mean, n_mean), info
 
     return Method(
         name="gradient",
-        init=lambda theta: replicate((theta, optimizer.init(theta))),
+        init=lambda theta: (*replicate((theta, optimizer.init(theta))), 0, theta, 0),
         step=step,
-        params=lambda state: state[0],
+        params=lambda state: state[3] if state[4] else state[0],
     )

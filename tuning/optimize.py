@@ -66,6 +66,7 @@ DEFAULTS = dict(
     learning_rate=0.1,  # Adam step in log-gain units (≈ 10 % per step)
     lr_final=0.1,  # the learning rate falls to this fraction of --lr over the run (cosine)
     clip_norm=1.0,  # global-norm clip of the gradient
+    average_fraction=0.75,  # the gains returned: the mean of the last 75 % of the iterates
     **{f"weight_{k}": v for k, v in Weights()._asdict().items()},  # tuning.objective.Weights
     error_start=3.0,  # s: the transient ends and tracking under slip starts here
     settle=None,  # s: max ‖e‖ counts from here; None: 10 s, or half the horizon if shorter
@@ -174,6 +175,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=d["clip_norm"],
         help="gradient global-norm clip (default: %(default)s)",
+    )
+    p.add_argument(
+        "--average-fraction",
+        type=float,
+        default=d["average_fraction"],
+        help="the gradient tuner returns the mean of the log-gains over this last fraction"
+        " of its updates (Polyak-Ruppert averaging: less sensitive to the last batches);"
+        " 0: the last iterate (default: %(default)s)",
     )
     p.add_argument(
         "--pool-size",
@@ -343,6 +352,7 @@ def _check_args(parser: argparse.ArgumentParser, args) -> None:
         "error_start",
         "barrier_width",
         "lr_final",
+        "average_fraction",
         "checkpoint_every",
         *(f"weight_{name}" for name in WEIGHT_HELP),
     ]
@@ -352,7 +362,7 @@ def _check_args(parser: argparse.ArgumentParser, args) -> None:
         if not (math.isfinite(value) and low_ok):
             bound = "> 0" if name in positive else ">= 0"
             parser.error(f"{_option(parser, name)} must be finite and {bound}, got {value}")
-    for name in ("lr_final", "weight_worst", "weight_worst_fraction"):
+    for name in ("lr_final", "average_fraction", "weight_worst", "weight_worst_fraction"):
         if getattr(args, name) > 1:
             parser.error(f"{_option(parser, name)} must be in [0, 1], got {getattr(args, name)}")
     if args.batch_size > args.pool_size:
@@ -461,6 +471,7 @@ def parse_args(argv=None, parser: argparse.ArgumentParser | None = None) -> argp
         values = _read_config(parser, str(saved), "--resume")
         values.setdefault("weight_no_worse", 0.0)  # a run started before the penalty existed
         values.setdefault("weight_stiffness", 0.0)  # or before the stiffness term
+        values.setdefault("average_fraction", 0.0)  # or before the averaging
         args = argparse.Namespace(**{**DEFAULTS, **values, "resume": True, "out": args.out})
     args.ranges = _ranges(parser, args.ranges)
     _check_args(parser, args)

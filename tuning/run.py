@@ -78,6 +78,14 @@ def limited(args, scenarios: Scenario) -> Scenario:
     return torque_limited(scenarios, limit=args.torque_limit)
 
 
+def average_start(iterations: int, fraction: float) -> int | None:
+    """The first update whose iterate enters the returned mean: the last `fraction`
+    of `iterations` are averaged (at least one); None for fraction 0 (the last iterate)."""
+    if fraction == 0:
+        return None
+    return iterations - max(1, round(fraction * iterations)) + 1
+
+
 def _methods(args, objective, bounds):
     gradient = gradient_method(
         objective,
@@ -87,6 +95,7 @@ def _methods(args, objective, bounds):
         decay_steps=args.iterations,
         lr_final=args.lr_final,
         grad_mode=args.grad_mode,
+        average_from=average_start(args.iterations, args.average_fraction),
     )
     cmaes = cmaes_method(
         objective,
