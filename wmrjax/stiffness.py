@@ -10,11 +10,10 @@ start well inside the limit and end outside it: forward-mode tangents of such
 a rollout grow without bound while its primal stays bounded.
 """
 
-import jax.numpy as jnp
 from jax import Array
 
 from wmrjax.layers import safe_sqrt
-from wmrjax.robot import RobotParams, mass_entries
+from wmrjax.robot import RobotParams, mass_solve
 
 RK4_REAL_LIMIT = 2.785  # λ·dt where RK4's stability region meets the negative real axis (2.7853)
 
@@ -27,14 +26,7 @@ def step_stiffness(gain: Array, robot: RobotParams, dt: float) -> Array:
     largest real part of the eigenvalues of M⁻¹·gain, times dt; compare it
     with RK4_REAL_LIMIT.
     """
-    m11, m12 = mass_entries(robot)
-    det_m = m11**2 - m12**2
-    rate = (
-        jnp.stack(  # M⁻¹ gain, with M⁻¹ = [[m11, -m12], [-m12, m11]] / det M
-            [m11 * gain[0] - m12 * gain[1], m11 * gain[1] - m12 * gain[0]]
-        )
-        / det_m
-    )
+    rate = mass_solve(robot, gain)  # M⁻¹ gain, column by column
     half_trace = (rate[0, 0] + rate[1, 1]) / 2
     det = rate[0, 0] * rate[1, 1] - rate[0, 1] * rate[1, 0]
     return dt * (half_trace + safe_sqrt(half_trace**2 - det))
