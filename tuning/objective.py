@@ -52,13 +52,15 @@ class Weights(NamedTuple):
 
     The defaults are the balanced point of a measured trade-off (README, "What
     the tuner optimises"): the approach (transient) and the RMS torque pull
-    against each other, so both weigh most; tracking under slip, the settled
-    error and the peak torque then improve with them. `no_worse` makes "no
-    metric worse than the initial gains" a soft constraint: at 30, each 1 % by
-    which a metric's batch mean falls short of 1 % better than the start costs
-    0.3 more, as much as 20 % of tracking under slip is worth. `stiffness`
-    keeps the gains integrable at the rollout's step (and a digital controller
-    at that period stable): at 0.3, a scenario at RK4's limit costs 0.3.
+    against each other, so both weigh most; tracking under slip weighs 2.5,
+    the least of 1.5, 1.75, 2 and 2.5 that cleared its 10 % target on each of
+    five seeds (1.5 missed it on one, 2 lost the whole-run error on another);
+    the settled error and the peak torque then improve with them. `no_worse`
+    makes "no metric worse than the initial gains" a soft constraint: at 30,
+    each 1 % by which a metric's batch mean falls short of 1 % better than the
+    start costs 0.3 more, as much as 12 % of tracking under slip is worth.
+    `stiffness` keeps the gains integrable at the rollout's step (and a digital
+    controller at that period stable): at 0.3, a scenario at RK4's limit costs 0.3.
 
     Fields:
         transient: ∫‖e‖²dt before `CostConfig.error_start` (the approach to the target).
@@ -80,7 +82,7 @@ class Weights(NamedTuple):
     """
 
     transient: float = 3.0
-    tracking: float = 1.5
+    tracking: float = 2.5
     settled: float = 1.0
     rms_torque: float = 3.5
     peak_torque: float = 2.0
