@@ -1,7 +1,11 @@
-"""What the experiment scripts share: JAX's set-up, the output directory, a gains file."""
+"""What the experiment scripts share: JAX's set-up, the output directory, a gains file,
+and the notebooks' set-up."""
 
 import argparse
 import datetime
+import os
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import jax
@@ -37,3 +41,32 @@ def load_gains(parser: argparse.ArgumentParser, path: str | None, option: str = 
         return Gains.load(path)
     except (OSError, ValueError, KeyError, TypeError) as exc:
         parser.error(f"{option} {path}: {exc}")
+
+
+def start_notebook(name: str) -> Callable:
+    """A research notebook's set-up: float64 and the on-disk compile cache (so a second
+    run loads its compiled code); returns `show(fig, stem)`.
+
+    show: in a Jupyter kernel, displays the figure; in a plain `python NAME.py` run,
+    saves it as $WMRJAX_NOTEBOOK_OUT/<stem>.png (default
+    ./wmrjax-runs/notebook-<name>/) and prints the path. Either way the figure is closed.
+    """
+    import matplotlib.pyplot as plt
+
+    jax.config.update("jax_enable_x64", True)
+    enable_compile_cache()
+    in_kernel = "ipykernel" in sys.modules
+    out = Path(os.environ.get("WMRJAX_NOTEBOOK_OUT", Path("wmrjax-runs") / f"notebook-{name}"))
+
+    def show(fig, stem: str) -> None:
+        if in_kernel:
+            from IPython.display import display
+
+            display(fig)
+        else:
+            out.mkdir(parents=True, exist_ok=True)
+            fig.savefig(out / f"{stem}.png", dpi=120)
+            print(f"figure: {out / f'{stem}.png'}")
+        plt.close(fig)
+
+    return show

@@ -8,12 +8,13 @@ Runs the tuner (`python -m tuning.optimize`) once per RMS-torque weight
 --weight-no-worse), each into its own subdirectory of --out, and plots the
 held-out averages at dt/4 of each tuned gain set: ∫‖e‖²dt over the whole run
 and from --error-start (tracking under slip) against RMS torque, with
-`Gains.paper()`, the default RMS weight and FL with `Gains.paper()` marked. The
+`Gains.paper()` and the default RMS weight marked; FL with `Gains.paper()`, far
+off the front's scale, is given as a note on each panel. The
 tuner's `no_worse` penalty is off by default here: it resists any move that
 makes a metric worse than `Gains.paper()`'s, and the front is drawn to show
 exactly those trades. FL's averages are the tuner's report of it (at dt, not
 dt/4) and cover each rollout's healthy window only; the share of its held-out
-rollouts that diverged is in the legend.
+rollouts that diverged is in the note.
 Writes pareto.json and pareto.png.
 
 The tuning runs are sequential: each one already fills the machine's cores
@@ -30,6 +31,8 @@ from tuning import optimize
 from wmrjax.compile_cache import add_compile_cache_flag
 
 DEFAULT_WEIGHTS = (1.0, 2.0, 3.5, 6.0, 10.0)
+METRICS = ("whole_error", "tracking_error", "rms_torque")  # what the front plots
+FL = "FL, Gains.paper()"
 QUICK = [  # seconds-long tuning runs: for the tests
     *("--iterations", "2", "--batch-size", "2", "--pool-size", "4", "--heldout-size", "1"),
     *("--t-final", "2.5", "--error-start", "1.0", "--eval-every", "2", "--checkpoint-every", "0"),
@@ -39,28 +42,26 @@ QUICK = [  # seconds-long tuning runs: for the tests
 def front_point(result: dict) -> dict:
     """The tuned gains' held-out averages at dt/4 from a tuner's result.json."""
     average = result["methods"]["gradient"]["report_dt4"]["average"]
-    return {
-        name: average[name]["after"] for name in ("whole_error", "tracking_error", "rms_torque")
-    }
+    return {name: average[name]["after"] for name in METRICS}
 
 
 def reference_points(result: dict) -> dict:
-    """Gains.paper() (robust, at dt/4) and FL with it (at dt) on the same held-out set."""
+    """Gains.paper() (robust, at dt/4) and FL with it (at dt, with the share of the
+    held-out rollouts that diverged) on the same held-out set."""
     average = result["methods"]["gradient"]["report_dt4"]["average"]
-    paper = {
-        name: average[name]["before"] for name in ("whole_error", "tracking_error", "rms_torque")
-    }
-    fl = {name: result["fl_initial_gains"][name] for name in paper}
-    share = result["fl_initial_gains"]["diverged"]
-    return {"Gains.paper()": paper, f"FL, Gains.paper() (at dt; {share:.0%} diverged)": fl}
+    paper = {name: average[name]["before"] for name in METRICS}
+    fl = {name: result["fl_initial_gains"][name] for name in (*METRICS, "diverged")}
+    return {"Gains.paper()": paper, FL: fl}
 
 
 def plot(path: Path, points: list[dict], references: dict, default_weight: float) -> None:
+    """The front and Gains.paper() on axes of their own; FL, far off them, as a note."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    fl = references[FL]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for ax, metric, label in zip(
         axes,
@@ -71,17 +72,34 @@ def plot(path: Path, points: list[dict], references: dict, default_weight: float
         torque = [p["rms_torque"] for p in points]
         ax.plot(torque, [p[metric] for p in points], "o-", label="tuned, per RMS-torque weight")
         for p in points:
-            ax.annotate(f"{p['weight']:g}", (p["rms_torque"], p[metric]), fontsize=8)
-        default = [p for p in points if p["weight"] == default_weight]
-        for p in default:
+            ax.annotate(
+                f"{p['weight']:g}",
+                (p["rms_torque"], p[metric]),
+                xytext=(5, 5),
+                textcoords="offset points",
+                fontsize=8,
+            )
+        for p in (p for p in points if p["weight"] == default_weight):
             ax.plot(
                 p["rms_torque"], p[metric], "s", ms=11, mfc="none", mew=2, label="default weight"
             )
-        for (name, ref), marker in zip(references.items(), ("*", "X"), strict=True):
-            ax.plot(ref["rms_torque"], ref[metric], marker, ms=13, label=name)
-        ax.set(xlabel="RMS torque (N·m)", ylabel=label, yscale="log")
+        paper = references["Gains.paper()"]
+        ax.plot(paper["rms_torque"], paper[metric], "*", ms=13, label="Gains.paper()")
+        ax.text(
+            0.98,
+            0.97,
+            f"{FL}, at dt, off these axes:\n{fl[metric]:.3g} m²·s at {fl['rms_torque']:.3g} N·m"
+            f" RMS; {fl['diverged']:.0%} diverged",
+            transform=ax.transAxes,
+            ha="right",
+            va="top",
+            fontsize=8,
+            bbox={"boxstyle": "round", "fc": "white", "alpha": 0.8},
+        )
+        ax.margins(0.15)
+        ax.set(xlabel="RMS torque (N·m)", ylabel=label)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="lower left")
     fig.suptitle("held-out scenarios: tracking against effort (labels: RMS-torque weight)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -147,10 +165,7 @@ def main(argv=None) -> dict:
     (out / "pareto.json").write_text(json.dumps(report, indent=2) + "\n")
     plot(out / "pareto.png", points, references, default_weight)
     for p in points:
-        print(
-            f"weight {p['weight']:6g}: "
-            + " ".join(f"{k} {p[k]:.4g}" for k in ("whole_error", "tracking_error", "rms_torque"))
-        )
+        print(f"weight {p['weight']:6g}: " + " ".join(f"{k} {p[k]:.4g}" for k in METRICS))
     for name, ref in references.items():
         print(f"{name}: " + " ".join(f"{k} {v:.4g}" for k, v in ref.items()))
     print("wrote", out / "pareto.json", "and", out / "pareto.png")

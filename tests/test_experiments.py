@@ -164,13 +164,17 @@ def test_plant_fidelity_quick_table_and_figure(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["quickstart", "slip_robustness", "scenario_gradients"])
-def test_notebooks_run_at_the_small_size(name, monkeypatch):
-    """Each notebook's code cells, in order, in one namespace: what a kernel would run."""
+def test_notebooks_run_at_the_small_size(name, monkeypatch, tmp_path):
+    """Each notebook's code cells, in order, in one namespace: what a kernel would run;
+    outside a kernel its figures are saved."""
     monkeypatch.setenv("WMRJAX_NOTEBOOK_SIZE", "small")
+    monkeypatch.setenv("WMRJAX_NOTEBOOK_OUT", str(tmp_path))
     notebook = jupytext.read(NOTEBOOKS / f"{name}.py")
     cells = [c.source for c in notebook.cells if c.cell_type == "code"]
     assert len(cells) >= 3 and any(c.cell_type == "markdown" for c in notebook.cells)
     namespace = {"__name__": "__main__"}
     for source in cells:
         exec(compile(source, f"{name}.py", "exec"), namespace)
-    plt.close("all")
+    assert plt.get_fignums() == []  # each figure shown is closed
+    figures = list(tmp_path.glob("*.png"))
+    assert figures and all(f.stat().st_size > 10_000 for f in figures)

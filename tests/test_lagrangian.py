@@ -76,7 +76,7 @@ def test_free_rolling_conserves_kinetic_energy():
     y0 = (jnp.zeros(3), jnp.asarray([12.0, -4.0]))
     y_end, _ = jax.lax.scan(body, y0, jnp.arange(5000))
     assert y_end[0][2] != 0.0  # it turned: the Coriolis terms were at work
-    assert energy(y_end) == pytest.approx(energy(y0), rel=1e-10)
+    assert float(energy(y_end)) == pytest.approx(float(energy(y0)), rel=1e-10)
 
 
 def test_the_lagrangian_plant_under_jit_vmap_and_jacfwd():

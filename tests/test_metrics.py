@@ -51,6 +51,18 @@ def test_trajectory_metrics_match_numpy(runs):
     assert float(m.t_end) == pytest.approx(12.0)
 
 
+def test_rms_error_of_a_trajectory_and_of_the_costs_cover_the_same_window(runs):
+    g, sc = w.Gains.paper(), w.paper_scenario()
+    for error_start in (0.0, 3.0):
+        costs = w.tracking_cost(g, sc, w.CostConfig(error_start=error_start), t_final=12.0)
+        m = w.trajectory_metrics(runs["robust"], error_start=error_start)
+        # samples against RK4 quadrature of the same window: equal to the step's accuracy
+        np.testing.assert_allclose(m.rms_error, costs.rms_error, rtol=2e-3)
+    late = w.trajectory_metrics(runs["robust"], error_start=3.0)
+    norm_e = np.linalg.norm(runs["robust"].error, axis=1)[runs["robust"].t >= 3.0]
+    np.testing.assert_allclose(late.rms_error, np.sqrt(np.mean(norm_e**2)), rtol=1e-12)
+
+
 def test_trajectory_metrics_of_a_diverged_rollout_cover_its_healthy_part(runs):
     tr = runs["fl"]
     m = w.trajectory_metrics(tr, settle=10.0)

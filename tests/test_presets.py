@@ -1,6 +1,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import wmrjax as w
 from wmrjax.scenario import slip_at, target_at
@@ -37,3 +38,16 @@ def test_presets_compose_and_vmap_into_a_valid_batch():
     costs = w.tracking_cost_batch(w.Gains.paper(), batch, t_final=0.5)
     assert costs.loss.shape == (2,) and np.all(np.isfinite(costs.loss))
     assert costs.rms_torque[1] > costs.rms_torque[0]  # the heavier robot needs more torque
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: w.figure_eight(period=0), "figure_eight needs a finite period > 0, got 0"),
+        (lambda: w.figure_eight(period=float("inf")), "period > 0, got inf"),
+        (lambda: w.heavier_robot(factor=-1.0), "heavier_robot needs a finite factor > 0"),
+    ],
+)
+def test_bad_preset_numbers_are_refused_where_given(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()

@@ -3,6 +3,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from wmrjax import SampleRanges, paper_scenario, sample_scenarios, scenario_at, stack_scenarios
 from wmrjax.robot import INERTIAL_FIELDS
@@ -150,3 +151,18 @@ def test_narrowing_one_range_changes_no_other_draw():
         np.testing.assert_allclose(narrowed[name], 0.25, rtol=1e-12)
         for other in set(SampleRanges._fields) - {name}:  # derived values: rounding only
             np.testing.assert_allclose(plain[other], narrowed[other], rtol=1e-12, err_msg=other)
+
+
+@pytest.mark.parametrize(
+    ("ranges", "message"),
+    [
+        (SampleRanges(long_amp=(3.0, 0.5)), r"ranges.long_amp must be finite with low <= high"),
+        (SampleRanges(t_on=(1.0, math.inf)), r"ranges.t_on must be finite"),
+        (SampleRanges(estimate_factor=(0.0, 1.0)), r"ranges.estimate_factor must start at >= "),
+        (SampleRanges(slip_ramp=(-0.1, 0.5)), r"ranges.slip_ramp must start at >= 0"),
+        (SampleRanges(heading0=0.5), r"ranges.heading0 must be a pair"),
+    ],
+)
+def test_bad_sample_ranges_are_refused_before_drawing(ranges, message):
+    with pytest.raises(ValueError, match=message):
+        sample_scenarios(jax.random.PRNGKey(0), 4, ranges)

@@ -227,6 +227,8 @@ def _write(path, text):
         (lambda d: ["--lr", "inf"], "--lr must be finite"),
         (lambda d: ["--iterations", "0"], "--iterations must be"),
         (lambda d: ["--resume"], "--resume needs --out"),
+        (lambda d: ["--t-final", "0.0005", "--error-start", "0", "--settle", "0"], "one step"),
+        (lambda d: ["--method", "cmaes", "--cmaes-popsize", "1"], "--cmaes-popsize must be >= 2"),
         (lambda d: ["--config", _write(d / "c.json", '{"t_finl": 2}')], "unknown keys"),
         (
             lambda d: ["--config", _write(d / "c.json", '{"batch_size": "8"}')],
@@ -340,3 +342,57 @@ def test_compare_tuners_times_each_best_within_the_tolerance_and_reached():
     assert c["own_best_at"]["gradient"]["reached"]["elapsed_s"] == 20.0
     lines = [line.strip() for line in _format_comparison(c).splitlines()]
     assert "cmaes to gradient's best: within 2 %: 30.0 s (iteration 2); reached: never" in lines
+
+
+def _report(before: float, after: float, diverged=(False, False)):
+    from tuning.evaluation import compare
+
+    def metrics(scale, div):
+        return {**{m: np.array([1.0, 2.0]) * scale for m in METRICS}, "diverged": np.array(div)}
+
+    return compare(["paper", "sampled_0"], metrics(before, (False, False)), metrics(after, diverged))
+
+
+def test_the_per_scenario_table_puts_each_header_over_its_values():
+    from tuning.run import _format_scenarios
+
+    header, first = _format_scenarios(_report(1.0, 2.0)).splitlines()[1:3]
+    assert header.split()[0] == "scenario" and first.split()[0] == "paper"
+    # each cell is 22 wide, one space apart, after the 18-wide name column; each header
+    # word sits inside the columns of its cell
+    starts = [2 + 18 + 1 + i * 23 for i in range(len(METRICS))]
+    for metric, start in zip(METRICS, starts, strict=True):
+        assert start <= header.index(metric) < header.index(metric) + len(metric) <= start + 22
+        assert "->" in first[start : start + 22]
+
+
+def test_the_tuner_falls_back_when_it_ends_worse_than_it_started():
+    from tuning.harness import Best
+    from tuning.run import select
+
+    kept = select(9.0, 10.0, Best(5, "theta5", 8.0))
+    assert kept["returned"] == "final" and not kept["fallback"]
+    worse = select(12.0, 10.0, Best(5, "theta5", 8.0))
+    assert worse["fallback"] and worse["returned"] == "best evaluated iterate"
+    assert worse["iteration"] == 5 and worse["final_heldout_loss"] == 12.0
+    initial = select(12.0, 10.0, Best(0, "theta0", 10.0))
+    assert initial["returned"] == "initial gains" and initial["iteration"] == 0
+    assert select(float("nan"), 10.0, Best(0, "theta0", 10.0))["fallback"]  # NaN is not better
+
+
+def test_worse_metrics_name_every_mean_that_rose_and_more_divergences():
+    from tuning.run import _warnings, worse_metrics
+
+    assert worse_metrics(_report(1.0, 0.9)) == {}
+    worse = worse_metrics(_report(1.0, 1.1, diverged=(True, False)))
+    assert set(worse) == {*METRICS, "diverged"} and worse["diverged"] == 1
+    assert worse["rms_torque"] == pytest.approx(0.1)
+    lines = _warnings("gradient", {"fallback": False}, worse)
+    assert len(lines) == 1 and "rms_torque (+10.0 %)" in lines[0] and "diverged (+1" in lines[0]
+
+
+def test_the_exit_status_tells_a_script_that_the_tuner_ended_worse():
+    from tuning.run import WORSE_THAN_START
+
+    assert optimize.exit_status({"worse_than_start": False}) == 0
+    assert optimize.exit_status({"worse_than_start": True}) == WORSE_THAN_START == 3

@@ -3,6 +3,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import wmrjax as w
@@ -172,3 +173,12 @@ def test_limits_and_slip_window_arguments():
     old_style = w.SlipProfile(*sc.slip[:6])  # six fields, as before the ramp: a hard step
     assert old_style.ramp == 0.0
     w.simulate(w.Gains.paper(), sc._replace(slip=old_style), t_final=0.01)
+
+
+def test_a_zero_dimensional_array_is_a_step_like_a_number():
+    sc, g = w.paper_scenario(), w.Gains.paper()
+    from_array = w.tracking_cost(g, sc, dt=jnp.array(1e-3), t_final=0.01)
+    from_float = w.tracking_cost(g, sc, dt=1e-3, t_final=0.01)
+    np.testing.assert_array_equal(from_array.loss, from_float.loss)
+    traj = w.simulate(g, sc, dt=np.float64(1e-3), t_final=0.01)
+    assert traj.t.shape == (11,)

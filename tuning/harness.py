@@ -4,6 +4,7 @@ import pickle
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -13,8 +14,35 @@ from tuning.tuner import Method
 CHECKPOINT = "checkpoint_{}.pkl"
 
 
+class Best(NamedTuple):
+    """The evaluated iterate with the lowest held-out loss (iteration 0: the initial one)."""
+
+    iteration: int
+    theta: Any
+    heldout_loss: float
+
+
+class Run(NamedTuple):
+    """What `run` returns: the method's final theta, the history rows, and the `Best`."""
+
+    theta: Any
+    history: list[dict]
+    best: Best
+
+
 def _gain_columns(theta) -> dict:
     return {name: float(v) for name, v in zip(NAMES, np.exp(np.asarray(theta)), strict=True)}
+
+
+def _legend(method: str) -> str:
+    """What the columns of `_progress` mean, printed once before the first line."""
+    return (
+        f"[{method}] each line: loss = objective on this step's training batch (each of its "
+        "terms is 1 for the initial gains; CMA-ES: its best candidate's), heldout = the "
+        "held-out objective, |g| = gradient norm before clipping, div = training scenarios "
+        "that diverged in this step, skip = updates skipped so far for a non-finite "
+        "gradient; then the gains and the time since the start"
+    )
 
 
 def _progress(method: str, row: dict) -> str:
@@ -39,8 +67,9 @@ def run(
     out_dir: Path,
     resume: bool = False,
     log: Callable[[str], None] = print,
-) -> tuple[object, list[dict]]:
-    """Run `iterations` steps of `method`; returns (final theta, history rows).
+) -> Run:
+    """Run `iterations` steps of `method`; returns its final theta, the history rows
+    and the `Best` evaluated iterate.
 
     Row 0 is the evaluation of theta0. With `resume`, the latest checkpoint of
     this method in out_dir is restored and the run continues where it stopped.
@@ -50,6 +79,8 @@ def run(
         with open(path, "rb") as f:
             saved = pickle.load(f)
         state, start, history = saved["state"], saved["iteration"], saved["history"]
+        # a checkpoint from before the best iterate was kept: the initial one
+        best = saved.get("best", Best(0, theta0, history[0]["heldout_loss"]))
         log(f"[{method.name}] resumed from {path} at iteration {start}")
     else:
         state, start = method.init(theta0), 0
@@ -63,6 +94,8 @@ def run(
             "elapsed_s": 0.0,
         }
         history = [{**first, **_gain_columns(theta0), **_scalars(evaluate(theta0))}]
+        best = Best(0, theta0, history[0]["heldout_loss"])
+        log(_legend(method.name))
     elapsed0 = history[-1]["elapsed_s"]
     rollouts = history[-1]["rollouts"]
     clock = time.perf_counter()
@@ -73,13 +106,15 @@ def run(
         row = {"iteration": it + 1, **info._asdict(), "rollouts": rollouts}
         if (it + 1) % eval_every == 0 or it + 1 == iterations:
             row.update(_scalars(evaluate(theta)))
+            if row["heldout_loss"] < best.heldout_loss:
+                best = Best(it + 1, theta, row["heldout_loss"])
         row["elapsed_s"] = elapsed0 + time.perf_counter() - clock
         row.update(_gain_columns(theta))
         history.append(row)
         log(_progress(method.name, row))
         if checkpoint_every and (it + 1) % checkpoint_every == 0:
-            _save(path, {"state": state, "iteration": it + 1, "history": history})
-    return method.params(state), history
+            _save(path, {"state": state, "iteration": it + 1, "history": history, "best": best})
+    return Run(method.params(state), history, best)
 
 
 def _scalars(evaluation: dict) -> dict:

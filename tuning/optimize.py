@@ -46,6 +46,14 @@ files written to --out:
   checkpoint_<method>.pkl  the optimiser state, every --checkpoint-every iterations
   loss_curves.png, paper_tracking_<method>.png, metric_changes_<method>.png   unless --no-plots
 
+the gains returned: each tuner's final iterate; if that is worse than the initial gains
+on the held-out loss, the evaluated iterate with the lowest held-out loss instead (the
+initial gains among them), with a WARNING and result.json's "selection" saying which.
+A WARNING also names every held-out mean (at dt/4) that the returned gains make worse.
+
+exit status: 0 done; 2 a usage error (nothing run); 3 done, but a tuner ended worse
+than it started on the held-out loss, so its gains are that fallback.
+
 config file (--config FILE): a JSON object with any of the keys of config.json (the
 options' names with "_" for "-", e.g. "t_final", "batch_size", "learning_rate"), plus
 "ranges": the scenario distribution, any fields of wmrjax.SampleRanges as [low, high]
@@ -393,6 +401,12 @@ def _check_args(parser: argparse.ArgumentParser, args) -> None:
     for name in ("lr_final", "average_fraction", "weight_worst", "weight_worst_fraction"):
         if getattr(args, name) > 1:
             parser.error(f"{_option(parser, name)} must be in [0, 1], got {getattr(args, name)}")
+    if args.t_final < args.dt:
+        parser.error(f"--t-final {args.t_final} must be at least one step, --dt {args.dt}")
+    if args.cmaes_popsize is not None and args.cmaes_popsize < 2:
+        parser.error(
+            f"--cmaes-popsize must be >= 2 (CMA-ES ranks candidates), got {args.cmaes_popsize}"
+        )
     if args.batch_size > args.pool_size:
         parser.error(f"--batch-size {args.batch_size} is larger than --pool-size {args.pool_size}")
     if not args.error_start < args.t_final:
@@ -415,9 +429,6 @@ def _check_args(parser: argparse.ArgumentParser, args) -> None:
         parser.error(f"--settle {args.settle} must be in [0, --t-final {args.t_final})")
 
 
-_RANGE_FLOORS = {"estimate_factor": 1e-3, "slip_ramp": 0.0}  # a model needs mass; ramps are ≥ 0
-
-
 def _ranges(parser: argparse.ArgumentParser, given) -> dict:
     """The scenario ranges: SampleRanges defaults, updated from the config file's "ranges"."""
     ranges = {name: list(pair) for name, pair in SampleRanges()._asdict().items()}
@@ -430,12 +441,13 @@ def _ranges(parser: argparse.ArgumentParser, given) -> dict:
         parser.error(f'config "ranges": unknown keys {unknown}; valid keys: {list(ranges)}')
     for name, pair in given.items():
         ok = isinstance(pair, list | tuple) and len(pair) == 2
-        ok = ok and all(isinstance(x, int | float) and math.isfinite(x) for x in pair)
-        if not (ok and pair[0] <= pair[1]):
-            parser.error(f'config "ranges.{name}" must be [low, high] with low <= high, got {pair}')
-        if name in _RANGE_FLOORS and not pair[0] >= _RANGE_FLOORS[name]:
-            parser.error(f'config "ranges.{name}" must start at >= {_RANGE_FLOORS[name]}: {pair}')
+        if not (ok and all(isinstance(x, int | float) and not isinstance(x, bool) for x in pair)):
+            parser.error(f'config "ranges.{name}" must be [low, high], two numbers, got {pair}')
         ranges[name] = [float(x) for x in pair]
+    try:
+        SampleRanges(**{name: tuple(pair) for name, pair in ranges.items()}).check()
+    except ValueError as exc:
+        parser.error(f"config {exc}")
     return ranges
 
 
@@ -557,5 +569,12 @@ def main(argv=None) -> dict:
     return result
 
 
+def exit_status(result: dict) -> int:
+    """0, or tuning.run.WORSE_THAN_START when a tuner ended worse than it started."""
+    from tuning.run import WORSE_THAN_START
+
+    return WORSE_THAN_START if result["worse_than_start"] else 0
+
+
 if __name__ == "__main__":
-    sys.exit(0 if main() else 1)
+    sys.exit(exit_status(main()))

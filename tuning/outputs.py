@@ -46,16 +46,24 @@ def plot_losses(path: Path, histories: dict[str, list[dict]]) -> None:
 
 
 def plot_paper_tracking(path: Path, before, after) -> None:
-    """Paths of target and robot, and ‖e‖ over time, before and after tuning."""
+    """Paths of the target D and of the tracked point P (the axle midpoint M faint),
+    and ‖e‖ = ‖ζ - (c, 0)‖ over time, before and after tuning."""
     fig, (ax_xy, ax_e) = plt.subplots(1, 2, figsize=(11, 4))
     ax_xy.plot(*np.asarray(before.target).T, "k--", label="target D")
     for name, traj in (("Gains.paper()", before), ("tuned", after)):
-        ax_xy.plot(*np.asarray(traj.pose)[:, :2].T, label=name)
+        (line,) = ax_xy.plot(*np.asarray(traj.point).T, label=f"{name}: point P")
+        ax_xy.plot(
+            *np.asarray(traj.pose)[:, :2].T,
+            color=line.get_color(),
+            lw=0.8,
+            alpha=0.3,
+            label=f"{name}: axle midpoint M",
+        )
         ax_e.plot(traj.t, np.linalg.norm(np.asarray(traj.error), axis=1), label=name)
     ax_xy.set_xlabel("x (m)")
     ax_xy.set_ylabel("y (m)")
     ax_xy.axis("equal")
-    ax_xy.legend()
+    ax_xy.legend(fontsize="small")
     ax_e.set_xlabel("t (s)")
     ax_e.set_ylabel("‖e‖ (m)")
     ax_e.set_yscale("log")

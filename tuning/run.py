@@ -21,7 +21,7 @@ from tuning.evaluation import (
     user_metrics,
 )
 from tuning.gradient import gradient_method
-from tuning.harness import run
+from tuning.harness import Best, run
 from tuning.objective import (
     Batch,
     Floors,
@@ -53,6 +53,7 @@ from wmrjax.devices import replicate
 
 DT_CHECK_TOLERANCE = 0.02  # relative change of an average metric at dt/4 that flags an artefact
 REACH_TOLERANCE = 0.02  # the comparison also times "within 2 % of the other's best"
+WORSE_THAN_START = 3  # exit status of a run whose tuner ended worse than it started
 
 
 def objective_of(args) -> Objective:
@@ -205,10 +206,21 @@ def _format_report(report: dict, label: str) -> str:
     return "\n".join(lines)
 
 
+def _format_baseline(fl: dict, names: list[str]) -> str:
+    """The baseline, FL with the initial gains, on the held-out set, in one line."""
+    lost = int(np.sum(fl["diverged"]))
+    torque, error = (mean_of_defined(fl[m]) for m in ("rms_torque", "whole_error"))
+    return (
+        f"baseline: feedback linearization (FL) with the initial gains diverges on {lost} of "
+        f"{len(names)} held-out scenarios; over their healthy windows, RMS torque "
+        f"{torque:.4g} N·m, ∫‖e‖²dt {error:.4g} m²·s"
+    )
+
+
 def _format_scenarios(report: dict) -> str:
     lines = [
         "per scenario, at dt/4 (before -> after):",
-        "  " + " ".join(f"{m:>22s}" for m in METRICS),
+        f"  {'scenario':18s} " + " ".join(f"{m:^22s}" for m in METRICS),
     ]
     for name, row in report["per_scenario"].items():
         cells = " ".join(f"{row[m]['before']:10.4g}->{row[m]['after']:<10.4g}" for m in METRICS)
@@ -266,10 +278,12 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
     train_loss_before = float(train_loss(theta0))
     before = heldout_eval(theta0)
     print(f"before: held-out loss {before['heldout_loss']:.4f}", flush=True)
+    fl_before = user_metrics(costs_of(gains0, heldout, objective, controller="fl"))
+    print(_format_baseline(fl_before, names), flush=True)
 
-    histories, finals = {}, {}
+    histories, finals, bests = {}, {}, {}
     for method, iterations in _methods(args, objective, bounds):
-        theta, history = run(
+        theta, history, best = run(
             method,
             theta0,
             iterations=iterations,
@@ -280,22 +294,26 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
             out_dir=out,
             resume=args.resume,
         )
-        histories[method.name], finals[method.name] = history, theta
+        histories[method.name], finals[method.name], bests[method.name] = history, theta, best
 
     fine_before = user_metrics(reference)
-    fl_before = user_metrics(costs_of(gains0, heldout, objective, controller="fl"))
     paper = limited(args, paper_scenario())
     paper_before = paper_run(gains0, paper, objective.settings) if args.plots else None
     results = {}
-    for name, theta in finals.items():
+    for name, final in finals.items():
+        selection = select(heldout_eval(final)["heldout_loss"], before["heldout_loss"], bests[name])
+        theta = final if selection["returned"] == "final" else bests[name].theta
         gains = to_gains(theta)
         after = heldout_eval(theta)
         report = compare(names, before["per_scenario"], after["per_scenario"])
         fine_after = user_metrics(costs_of(gains, heldout, objective, fine_settings))
         fine_report = compare(names, fine_before, fine_after)
         check = _dt_check(report["average"], fine_report["average"])
+        worse = worse_metrics(fine_report)
         results[name] = {
             "final_gains": gains.to_dict(),
+            "selection": selection,
+            "worse_metrics_dt4": worse,
             "train_loss_before": train_loss_before,
             "train_loss_after": float(train_loss(theta)),
             "heldout_loss_before": before["heldout_loss"],
@@ -326,6 +344,8 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
         verdict = "WARNING: an integration artefact" if check["artefact"] else "ok"
         moved = f"{100 * check['relative_change'][worst]:.2f} % ({worst})" if worst else "n/a"
         print(f"[{name}] dt/4 check: the averages move by at most {moved}: {verdict}")
+        for warning in _warnings(name, selection, worse):
+            print(warning)
 
     comparison = None
     if len(finals) == 2:
@@ -333,6 +353,7 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
         print(_format_comparison(comparison))
 
     result = {
+        "worse_than_start": any(r["selection"]["fallback"] for r in results.values()),
         "initial_gains": gains0.to_dict(),
         "objective": {
             "weights": objective.weights._asdict(),
@@ -357,6 +378,57 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
     if args.plots:
         plot_losses(out / "loss_curves.png", histories)
     return result
+
+
+def select(final_loss: float, initial_loss: float, best: Best) -> dict:
+    """Which gains a method returns, as result.json's "selection" records it.
+
+    Its final iterate, unless that is worse than the initial gains on the held-out
+    loss (or not finite): then the evaluated iterate with the lowest held-out loss
+    (`Best`; iteration 0 is the initial gains), a fallback. Where the fallback chose,
+    the held-out set served as a validation set.
+    """
+    if final_loss <= initial_loss:
+        return {
+            "returned": "final",
+            "iteration": None,
+            "fallback": False,
+            "final_heldout_loss": final_loss,
+        }
+    returned = "initial gains" if best.iteration == 0 else "best evaluated iterate"
+    return {
+        "returned": returned,
+        "iteration": best.iteration,
+        "fallback": True,
+        "final_heldout_loss": final_loss,
+    }
+
+
+def worse_metrics(report: dict) -> dict[str, float]:
+    """The metrics whose held-out mean rose (relative change), and "diverged" (the
+    number more) if more scenarios diverged, from a `compare` report."""
+    worse = {m: v["change"] for m, v in report["average"].items() if v["change"] > 0}
+    more = report["diverged"]["after"] - report["diverged"]["before"]
+    return {**worse, "diverged": more} if more > 0 else worse
+
+
+def _warnings(name: str, selection: dict, worse: dict[str, float]) -> list[str]:
+    """The lines that tell a user the returned gains are a fallback, or worse somewhere."""
+    lines = []
+    if selection["fallback"]:
+        lines.append(
+            f"[{name}] WARNING: the tuned gains were worse than the initial ones on the "
+            f"held-out loss ({selection['final_heldout_loss']:.4f}); returned instead: the "
+            f"{selection['returned']} (iteration {selection['iteration']}), and the run "
+            f"exits with status {WORSE_THAN_START}"
+        )
+    if worse:
+        named = ", ".join(
+            f"{m} (+{v} scenarios)" if m == "diverged" else f"{m} ({100 * v:+.1f} %)"
+            for m, v in worse.items()
+        )
+        lines.append(f"[{name}] WARNING: the returned gains are worse at dt/4 on: {named}")
+    return lines
 
 
 def _primary(finals: dict) -> str:

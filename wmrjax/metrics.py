@@ -22,10 +22,14 @@ class Metrics(NamedTuple):
 
     Fields:
         t_end: s, the end of the window: t_final, or t_diverged if it diverged.
-        rms_error: m, RMS of ‖e‖ over the samples with t ≤ t_end.
+        rms_error: m, RMS of ‖e‖ over the samples with error_start ≤ t ≤ t_end
+            (NaN when that window is empty), as `Costs.rms_error` over the same
+            window with `CostConfig.error_start`; error_start 0 (the default of
+            both) is the whole run.
         max_error_settled: m, max ‖e‖ over the samples with settle ≤ t ≤ t_end;
             NaN when the rollout diverged before `settle` (the window is empty).
         settle: s, the start of that window.
+        error_start: s, the start of the rms_error window.
         rms_torque: N·m, RMS of ‖τ‖ over the samples with t ≤ t_end.
         peak_torque: N·m, max |τ_R|, |τ_L| over the samples with t ≤ t_end.
         diverged: bool.
@@ -38,6 +42,7 @@ class Metrics(NamedTuple):
     rms_torque: Array
     peak_torque: Array
     settle: Array
+    error_start: Array
     diverged: Array
     t_diverged: Array
 
@@ -58,18 +63,22 @@ def _settle_time(traj: Trajectory, settle: float | None):
     return settle
 
 
-def trajectory_metrics(traj: Trajectory, settle: float | None = None) -> Metrics:
+def trajectory_metrics(
+    traj: Trajectory, settle: float | None = None, error_start: float = 0.0
+) -> Metrics:
     """`Metrics` of a recorded rollout (from `simulate`, or a batch from `simulate_batch`).
 
     settle: s, from when `max_error_settled` is taken; it must lie inside the
     horizon. Default: 10 s (where the paper reads its figures), or half the
-    horizon if that is shorter.
+    horizon if that is shorter. error_start: s, from when `rms_error` is taken
+    (as `CostConfig.error_start`); default 0, the whole run.
     """
     settle = _settle_time(traj, settle)
     if traj.t.ndim > 1:
-        return jax.vmap(trajectory_metrics, in_axes=(0, None))(traj, settle)
+        return jax.vmap(trajectory_metrics, in_axes=(0, None, None))(traj, settle, error_start)
     t_end = jnp.minimum(traj.t[-1], traj.t_diverged)
     healthy = traj.t <= t_end
+    tracking = healthy & (traj.t >= error_start)
     settled = healthy & (traj.t >= settle)
     error_sq = jnp.sum(traj.error**2, axis=-1)
     torque_sq = jnp.sum(traj.torque**2, axis=-1)
@@ -80,11 +89,12 @@ def trajectory_metrics(traj: Trajectory, settle: float | None = None) -> Metrics
     max_settled = jnp.max(jnp.where(settled, error_sq, 0.0))
     return Metrics(
         t_end=t_end,
-        rms_error=safe_sqrt(mean(error_sq, healthy)),
+        rms_error=jnp.where(jnp.any(tracking), safe_sqrt(mean(error_sq, tracking)), jnp.nan),
         max_error_settled=jnp.where(jnp.any(settled), safe_sqrt(max_settled), jnp.nan),
         rms_torque=safe_sqrt(mean(torque_sq, healthy)),
         peak_torque=jnp.max(jnp.where(healthy[:, None], jnp.abs(traj.torque), 0.0)),
         settle=jnp.asarray(settle, traj.t.dtype),
+        error_start=jnp.asarray(error_start, traj.t.dtype),
         diverged=traj.diverged,
         t_diverged=traj.t_diverged,
     )

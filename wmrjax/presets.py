@@ -8,6 +8,8 @@ of their arguments builds a batch:
     jax.vmap(lambda m: heavier_robot(factor=m))(jnp.linspace(1.0, 2.0, 8))
 """
 
+import math
+
 import jax.numpy as jnp
 
 from wmrjax.scenario import Scenario, Target, float_array, paper_scenario
@@ -15,6 +17,12 @@ from wmrjax.scenario import Scenario, Target, float_array, paper_scenario
 
 def _base(scenario: Scenario | None) -> Scenario:
     return paper_scenario() if scenario is None else scenario
+
+
+def _check_positive(function: str, name: str, value) -> None:
+    """A plain number must be finite and > 0 (arrays and tracers pass unchecked)."""
+    if isinstance(value, int | float) and not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{function} needs a finite {name} > 0, got {value}")
 
 
 def figure_eight(
@@ -29,7 +37,9 @@ def figure_eight(
     center: (2,) m, where the eight crosses itself (and the target starts);
     size: (A, B) m, half-width along x and half-height along y; period: s, one
     lap (ω = 2π/period). The default starts 3 m ahead of the robot at the origin.
+    A plain period is checked: finite and > 0.
     """
+    _check_positive("figure_eight", "period", period)
     omega = 2 * jnp.pi / float_array(period)
     zero = jnp.zeros(2, jnp.result_type(float))
     target = Target(
@@ -75,8 +85,9 @@ def heavier_robot(scenario: Scenario | None = None, *, factor: float = 1.5) -> S
     """The true robot's masses and inertias times `factor`; the controller's model unchanged.
 
     With the default model (80 % of the nominal robot) a factor f leaves the
-    controller knowing 0.8/f of the true inertia.
+    controller knowing 0.8/f of the true inertia. A plain factor is checked: finite and > 0.
     """
+    _check_positive("heavier_robot", "factor", factor)
     base = _base(scenario)
     return base._replace(robot=base.robot.scaled_inertia(factor))
 

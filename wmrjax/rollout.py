@@ -409,7 +409,7 @@ def simulate(
     )
     n_steps = check_call(gains, scenario, dt, t_final, CHOICES, limits=limits, **options)
     return _rollout_jit(
-        gains, scenario, CostConfig(), limits, dt=dt, n_steps=n_steps, record=True, **options
+        gains, scenario, CostConfig(), limits, dt=float(dt), n_steps=n_steps, record=True, **options
     )
 
 
@@ -444,7 +444,7 @@ def tracking_cost(
     )
     n_steps = check_call(gains, scenario, dt, t_final, CHOICES, limits=limits, cost=cost, **options)
     return _rollout_jit(
-        gains, scenario, cost, limits, dt=dt, n_steps=n_steps, record=False, **options
+        gains, scenario, cost, limits, dt=float(dt), n_steps=n_steps, record=False, **options
     )
 
 

@@ -250,6 +250,29 @@ class SampleRanges(NamedTuple):
     target_curve_freq: tuple[float, float] = (0.2, 0.6)
     heading0: tuple[float, float] = (-0.5, 0.5)
 
+    def check(self) -> None:
+        """Raise ValueError naming the first field that is not a finite (low, high) with
+        low <= high, or that leaves its floor (`RANGE_FLOORS`)."""
+        for name, pair in zip(self._fields, self, strict=True):
+            try:
+                low, high = (float(x) for x in pair)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"ranges.{name} must be a pair (low, high), got {pair!r}"
+                ) from None
+            if not (math.isfinite(low) and math.isfinite(high) and low <= high):
+                raise ValueError(
+                    f"ranges.{name} must be finite with low <= high, got ({low}, {high})"
+                )
+            if name in RANGE_FLOORS and low < RANGE_FLOORS[name]:
+                raise ValueError(
+                    f"ranges.{name} must start at >= {RANGE_FLOORS[name]}, got ({low}, {high})"
+                )
+
+
+# the lowest value a range may reach: a model needs mass, a slip edge takes time ≥ 0
+RANGE_FLOORS = {"estimate_factor": 1e-3, "slip_ramp": 0.0}
+
 
 def sample_scenarios(key: Array, n: int, ranges: SampleRanges = SampleRanges()) -> Scenario:
     """Draw a batch of `n` scenarios around `paper_scenario()` (leading axis n).
@@ -265,6 +288,7 @@ def sample_scenarios(key: Array, n: int, ranges: SampleRanges = SampleRanges()) 
     """
     if n < 1:
         raise ValueError(f"n must be a positive number of scenarios, got {n}")
+    ranges.check()
     keys = dict(zip(_DRAWS, jax.random.split(key, len(_DRAWS)), strict=True))
 
     def uniform(name, bounds, shape=()):

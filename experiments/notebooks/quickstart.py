@@ -24,7 +24,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import optax
 
-jax.config.update("jax_enable_x64", True)
+from experiments.common import start_notebook
+
+# float64 and the compile cache; show(fig, name) displays a figure, or saves it
+show = start_notebook("quickstart")
 import wmrjax as w  # noqa: E402
 
 SMALL = os.environ.get("WMRJAX_NOTEBOOK_SIZE") == "small"
@@ -44,6 +47,7 @@ ax_xy.set(xlabel="x (m)", ylabel="y (m)")
 ax_xy.legend()
 ax_e.semilogy(traj.t, np.linalg.norm(np.asarray(traj.error), axis=1))
 ax_e.set(xlabel="t (s)", ylabel="‖e‖ (m)")
+show(fig, "paper_scenario")
 print(w.trajectory_metrics(traj, settle=T_FINAL / 2))
 
 # %% [markdown]
@@ -112,3 +116,4 @@ for name, run in (("Gains.paper()", traj), ("tuned", after)):
     ax.semilogy(run.t, np.linalg.norm(np.asarray(run.error), axis=1), label=name)
 ax.set(xlabel="t (s)", ylabel="‖e‖ (m)", title="paper scenario")
 ax.legend()
+show(fig, "tuned")

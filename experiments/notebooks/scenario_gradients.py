@@ -26,7 +26,10 @@ import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 
-jax.config.update("jax_enable_x64", True)
+from experiments.common import start_notebook
+
+# float64 and the compile cache; show(fig, name) displays a figure, or saves it
+show = start_notebook("scenario_gradients")
 import wmrjax as w  # noqa: E402
 
 SMALL = os.environ.get("WMRJAX_NOTEBOOK_SIZE") == "small"
@@ -75,3 +78,4 @@ for lat, v, d in zip(laterals, values, slopes, strict=True):
     ax.plot(lat + span, v + d * span, "r-", lw=2)
 ax.set(xlabel="lateral slip η̇ (m/s)", ylabel="∫‖e‖²dt (m²·s)", title="red: the gradient")
 ax.legend()
+show(fig, "lateral_slip_gradient")

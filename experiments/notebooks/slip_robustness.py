@@ -21,11 +21,13 @@ import os
 import tempfile
 from pathlib import Path
 
-import jax
 import matplotlib.pyplot as plt
 import numpy as np
 
-jax.config.update("jax_enable_x64", True)
+from experiments.common import start_notebook
+
+# float64 and the compile cache; show(fig, name) displays a figure, or saves it
+show = start_notebook("slip_robustness")
 import wmrjax as w  # noqa: E402
 from experiments.sweep import GRIDS, evaluate_grid, plot_grid  # noqa: E402
 
@@ -46,8 +48,10 @@ for controller in ("robust", "fl"):
 # %%
 path = Path(tempfile.mkdtemp()) / "sweep_slip.png"
 plot_grid(path, grid, xs, ys, results, T_FINAL)
-plt.imshow(plt.imread(path))
-plt.axis("off")
+fig, ax = plt.subplots(figsize=(10, 4))
+ax.imshow(plt.imread(path))
+ax.axis("off")
+show(fig, "sweep_slip")
 
 # %% [markdown]
 # ## Where does FL break?
