@@ -45,12 +45,15 @@ def load_gains(parser: argparse.ArgumentParser, path: str | None, option: str = 
 
 def start_notebook(name: str) -> Callable:
     """A research notebook's set-up: float64 and the on-disk compile cache (so a second
-    run loads its compiled code); returns `show(fig, stem)`.
+    run loads its compiled code); returns `show(figure, stem)`.
 
-    show: in a Jupyter kernel, displays the figure; in a plain `python NAME.py` run,
-    saves it as $WMRJAX_NOTEBOOK_OUT/<stem>.png (default
-    ./wmrjax-runs/notebook-<name>/) and prints the path. Either way the figure is closed.
+    show: figure is a matplotlib figure (closed after) or the path of a PNG that a
+    plotting function wrote. In a Jupyter kernel it is displayed; in a plain
+    `python NAME.py` run it is saved as $WMRJAX_NOTEBOOK_OUT/<stem>.png (default
+    ./wmrjax-runs/notebook-<name>/) and the path printed.
     """
+    import shutil
+
     import matplotlib.pyplot as plt
 
     jax.config.update("jax_enable_x64", True)
@@ -58,15 +61,21 @@ def start_notebook(name: str) -> Callable:
     in_kernel = "ipykernel" in sys.modules
     out = Path(os.environ.get("WMRJAX_NOTEBOOK_OUT", Path("wmrjax-runs") / f"notebook-{name}"))
 
-    def show(fig, stem: str) -> None:
+    def show(figure, stem: str) -> None:
+        is_file = isinstance(figure, str | os.PathLike)
         if in_kernel:
-            from IPython.display import display
+            from IPython.display import Image, display
 
-            display(fig)
+            display(Image(filename=str(figure)) if is_file else figure)
         else:
             out.mkdir(parents=True, exist_ok=True)
-            fig.savefig(out / f"{stem}.png", dpi=120)
-            print(f"figure: {out / f'{stem}.png'}")
-        plt.close(fig)
+            path = out / f"{stem}.png"
+            if is_file:
+                shutil.copyfile(figure, path)
+            else:
+                figure.savefig(path, dpi=120)
+            print(f"figure: {path}")
+        if not is_file:
+            plt.close(figure)
 
     return show

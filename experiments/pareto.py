@@ -9,12 +9,12 @@ Runs the tuner (`python -m tuning.optimize`) once per RMS-torque weight
 held-out averages at dt/4 of each tuned gain set: ∫‖e‖²dt over the whole run
 and from --error-start (tracking under slip) against RMS torque, with
 `Gains.paper()` and the default RMS weight marked; FL with `Gains.paper()`, far
-off the front's scale, is given as a note on each panel. The
+off the front's scale, is given in a footnote. The
 tuner's `no_worse` penalty is off by default here: it resists any move that
 makes a metric worse than `Gains.paper()`'s, and the front is drawn to show
 exactly those trades. FL's averages are the tuner's report of it (at dt, not
 dt/4) and cover each rollout's healthy window only; the share of its held-out
-rollouts that diverged is in the note.
+rollouts that diverged is in the footnote.
 Writes pareto.json and pareto.png.
 
 The tuning runs are sequential: each one already fills the machine's cores
@@ -55,7 +55,7 @@ def reference_points(result: dict) -> dict:
 
 
 def plot(path: Path, points: list[dict], references: dict, default_weight: float) -> None:
-    """The front and Gains.paper() on axes of their own; FL, far off them, as a note."""
+    """The front and Gains.paper() on axes of their own; FL, far off them, as a footnote."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -73,7 +73,7 @@ def plot(path: Path, points: list[dict], references: dict, default_weight: float
         ax.plot(torque, [p[metric] for p in points], "o-", label="tuned, per RMS-torque weight")
         for p in points:
             ax.annotate(
-                f"{p['weight']:g}",
+                f"{p['weight']:g}" + (" (fallback)" if p.get("fallback") else ""),
                 (p["rms_torque"], p[metric]),
                 xytext=(5, 5),
                 textcoords="offset points",
@@ -85,23 +85,21 @@ def plot(path: Path, points: list[dict], references: dict, default_weight: float
             )
         paper = references["Gains.paper()"]
         ax.plot(paper["rms_torque"], paper[metric], "*", ms=13, label="Gains.paper()")
-        ax.text(
-            0.98,
-            0.97,
-            f"{FL}, at dt, off these axes:\n{fl[metric]:.3g} m²·s at {fl['rms_torque']:.3g} N·m"
-            f" RMS; {fl['diverged']:.0%} diverged",
-            transform=ax.transAxes,
-            ha="right",
-            va="top",
-            fontsize=8,
-            bbox={"boxstyle": "round", "fc": "white", "alpha": 0.8},
-        )
         ax.margins(0.15)
         ax.set(xlabel="RMS torque (N·m)", ylabel=label)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="lower left")
+        ax.legend(fontsize=8)
     fig.suptitle("held-out scenarios: tracking against effort (labels: RMS-torque weight)")
-    fig.tight_layout()
+    fig.text(
+        0.5,
+        0.01,
+        f"off these axes: {FL} (at dt), {fl['diverged']:.0%} of the rollouts diverged;\n"
+        f"over their healthy windows ∫‖e‖²dt {fl['whole_error']:.3g} m²·s whole run, "
+        f"{fl['tracking_error']:.3g} from --error-start, at {fl['rms_torque']:.3g} N·m RMS",
+        ha="center",
+        fontsize=8,
+    )
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
@@ -153,6 +151,7 @@ def main(argv=None) -> dict:
                 "weight": weight,
                 **front_point(result),
                 "gains": result["methods"]["gradient"]["final_gains"],
+                "fallback": result["methods"]["gradient"]["selection"]["fallback"],
             }
         )
         references = references or reference_points(result)
@@ -166,6 +165,11 @@ def main(argv=None) -> dict:
     plot(out / "pareto.png", points, references, default_weight)
     for p in points:
         print(f"weight {p['weight']:6g}: " + " ".join(f"{k} {p[k]:.4g}" for k in METRICS))
+    for p in (p for p in points if p["fallback"]):
+        print(
+            f"WARNING: weight {p['weight']:g}: the tuner ended worse than it started; its point "
+            "is the gains it fell back to (its result.json, selection)"
+        )
     for name, ref in references.items():
         print(f"{name}: " + " ".join(f"{k} {v:.4g}" for k, v in ref.items()))
     print("wrote", out / "pareto.json", "and", out / "pareto.png")

@@ -58,6 +58,8 @@ def test_rms_error_of_a_trajectory_and_of_the_costs_cover_the_same_window(runs):
         m = w.trajectory_metrics(runs["robust"], error_start=error_start)
         # samples against RK4 quadrature of the same window: equal to the step's accuracy
         np.testing.assert_allclose(m.rms_error, costs.rms_error, rtol=2e-3)
+    with pytest.raises(ValueError, match=r"error_start must be in \[0, t_final\) = \[0, 12\) s"):
+        w.trajectory_metrics(runs["robust"], error_start=12.0)
     late = w.trajectory_metrics(runs["robust"], error_start=3.0)
     norm_e = np.linalg.norm(runs["robust"].error, axis=1)[runs["robust"].t >= 3.0]
     np.testing.assert_allclose(late.rms_error, np.sqrt(np.mean(norm_e**2)), rtol=1e-12)

@@ -161,6 +161,7 @@ def test_narrowing_one_range_changes_no_other_draw():
         (SampleRanges(estimate_factor=(0.0, 1.0)), r"ranges.estimate_factor must start at >= "),
         (SampleRanges(slip_ramp=(-0.1, 0.5)), r"ranges.slip_ramp must start at >= 0"),
         (SampleRanges(heading0=0.5), r"ranges.heading0 must be a pair"),
+        (SampleRanges(long_amp=("0.5", 3.0)), r"ranges.long_amp must be a pair"),
     ],
 )
 def test_bad_sample_ranges_are_refused_before_drawing(ranges, message):

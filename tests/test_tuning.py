@@ -123,7 +123,11 @@ def test_resume_ends_with_the_same_gains(tmp_path, monkeypatch):
     resumed = optimize.main(["--resume", "--out", str(part)])
     final = resumed["methods"]["gradient"]["final_gains"]
     assert final == full["methods"]["gradient"]["final_gains"]
-    assert final != resumed["initial_gains"]  # the resumed half did move the gains
+    selection = resumed["methods"]["gradient"]["selection"]
+    assert selection == full["methods"]["gradient"]["selection"]  # the same choice, from
+    # the same candidates: the best iterate is kept in the checkpoint
+    rows = _history(part)
+    assert rows[-1]["lam1"] != rows[0]["lam1"]  # the resumed half did move the gains
 
 
 @pytest.mark.slow
@@ -350,7 +354,9 @@ def _report(before: float, after: float, diverged=(False, False)):
     def metrics(scale, div):
         return {**{m: np.array([1.0, 2.0]) * scale for m in METRICS}, "diverged": np.array(div)}
 
-    return compare(["paper", "sampled_0"], metrics(before, (False, False)), metrics(after, diverged))
+    return compare(
+        ["paper", "sampled_0"], metrics(before, (False, False)), metrics(after, diverged)
+    )
 
 
 def test_the_per_scenario_table_puts_each_header_over_its_values():
@@ -375,6 +381,7 @@ def test_the_tuner_falls_back_when_it_ends_worse_than_it_started():
     worse = select(12.0, 10.0, Best(5, "theta5", 8.0))
     assert worse["fallback"] and worse["returned"] == "best evaluated iterate"
     assert worse["iteration"] == 5 and worse["final_heldout_loss"] == 12.0
+    assert worse["returned_heldout_loss"] == 8.0 and worse["initial_heldout_loss"] == 10.0
     initial = select(12.0, 10.0, Best(0, "theta0", 10.0))
     assert initial["returned"] == "initial gains" and initial["iteration"] == 0
     assert select(float("nan"), 10.0, Best(0, "theta0", 10.0))["fallback"]  # NaN is not better
@@ -396,3 +403,74 @@ def test_the_exit_status_tells_a_script_that_the_tuner_ended_worse():
 
     assert optimize.exit_status({"worse_than_start": False}) == 0
     assert optimize.exit_status({"worse_than_start": True}) == WORSE_THAN_START == 3
+
+
+def test_the_harness_keeps_the_best_evaluated_iterate_across_a_resume(tmp_path, monkeypatch):
+    from tuning.harness import _best_of, run
+    from tuning.tuner import Method, StepInfo
+
+    # theta = k·(1, ..., 1) after k steps; held-out losses 5, 3, 4 at steps 0, 2, 4
+    method = Method(
+        name="fake",
+        init=lambda theta: theta,
+        step=lambda state, batch: (state + 1.0, StepInfo(0.0, 0.0, 0, 0, 1)),
+        params=lambda state: state,
+    )
+    losses = {0.0: 5.0, 2.0: 3.0, 4.0: 4.0}
+
+    def go(resume):
+        return run(
+            method,
+            np.zeros(8),
+            iterations=4,
+            train_batch=lambda it: None,
+            evaluate=lambda theta: {"heldout_loss": losses[float(theta[0])]},
+            eval_every=2,
+            checkpoint_every=2,
+            out_dir=tmp_path,
+            resume=resume,
+            log=lambda line: None,
+        )
+
+    theta, history, best = go(resume=False)
+    assert theta[0] == 4.0 and best.iteration == 2 and best.heldout_loss == 3.0
+    np.testing.assert_array_equal(best.theta, np.full(8, 2.0))
+    again = _best_of(history)  # an older checkpoint: the best from the history's gain columns
+    assert again.iteration == 2 and again.heldout_loss == 3.0
+    np.testing.assert_allclose(again.theta, best.theta, rtol=1e-15)
+    save = harness._save
+
+    def save_then_die(path, payload):
+        save(path, payload)
+        raise KeyboardInterrupt
+
+    (tmp_path / "checkpoint_fake.pkl").unlink()
+    monkeypatch.setattr(harness, "_save", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        go(resume=False)
+    monkeypatch.undo()
+    resumed = go(resume=True).best  # the checkpoint's, at iteration 2; step 4 is worse
+    assert resumed.iteration == 2 and resumed.heldout_loss == 3.0
+    np.testing.assert_array_equal(resumed.theta, best.theta)
+
+
+@pytest.mark.slow
+def test_a_run_that_ends_worse_returns_the_initial_gains_and_exits_3(tmp_path):
+    # four steps under 20 N·m that end far worse on the held-out loss (+226 %)
+    args = ["--torque-limit", "20", "--iterations", "4", "--t-final", "6", "--error-start", "2"]
+    args += ["--settle", "3", "--heldout-size", "2", "--pool-size", "8", "--batch-size", "4"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "tuning.optimize", *args, "--no-plots", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 3, proc.stderr[-2000:]
+    assert "WARNING: the tuner ended worse than it started" in proc.stdout
+    result = json.loads((tmp_path / "result.json").read_text())
+    selection = result["methods"]["gradient"]["selection"]
+    assert result["worse_than_start"] and selection["returned"] == "initial gains"
+    assert selection["final_heldout_loss"] > 2 * selection["initial_heldout_loss"]
+    assert "tracking_error" in selection["final_worse_metrics"]
+    assert Gains.load(tmp_path / "gains.json").to_dict() == result["initial_gains"]
+    assert result["methods"]["gradient"]["heldout_loss_change"] == 0.0

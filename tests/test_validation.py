@@ -180,5 +180,5 @@ def test_a_zero_dimensional_array_is_a_step_like_a_number():
     from_array = w.tracking_cost(g, sc, dt=jnp.array(1e-3), t_final=0.01)
     from_float = w.tracking_cost(g, sc, dt=1e-3, t_final=0.01)
     np.testing.assert_array_equal(from_array.loss, from_float.loss)
-    traj = w.simulate(g, sc, dt=np.float64(1e-3), t_final=0.01)
+    traj = w.simulate(g, sc, dt=jnp.array(1e-3), t_final=0.01)
     assert traj.t.shape == (11,)

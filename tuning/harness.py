@@ -36,12 +36,18 @@ def _gain_columns(theta) -> dict:
 
 def _legend(method: str) -> str:
     """What the columns of `_progress` mean, printed once before the first line."""
+    loss = (
+        "its best candidate's objective on this generation's training batch"
+        if method == "cmaes"
+        else "objective on this step's training batch, |g| = its gradient norm before "
+        "clipping, skip = updates skipped so far for a non-finite gradient"
+    )
     return (
-        f"[{method}] each line: loss = objective on this step's training batch (each of its "
-        "terms is 1 for the initial gains; CMA-ES: its best candidate's), heldout = the "
-        "held-out objective, |g| = gradient norm before clipping, div = training scenarios "
-        "that diverged in this step, skip = updates skipped so far for a non-finite "
-        "gradient; then the gains and the time since the start"
+        f"[{method}] each line: loss = {loss} (each term of the objective is about 1 for "
+        "the initial gains); heldout = the held-out objective of the gains shown, every "
+        "--eval-every; div = training scenarios that diverged; then the gains the method "
+        "would return now (the gradient tuner: the running mean of its iterates once "
+        "averaging starts) and the time since the start"
     )
 
 
@@ -79,8 +85,7 @@ def run(
         with open(path, "rb") as f:
             saved = pickle.load(f)
         state, start, history = saved["state"], saved["iteration"], saved["history"]
-        # a checkpoint from before the best iterate was kept: the initial one
-        best = saved.get("best", Best(0, theta0, history[0]["heldout_loss"]))
+        best = saved["best"] if "best" in saved else _best_of(history)  # an older checkpoint
         log(f"[{method.name}] resumed from {path} at iteration {start}")
     else:
         state, start = method.init(theta0), 0
@@ -95,7 +100,7 @@ def run(
         }
         history = [{**first, **_gain_columns(theta0), **_scalars(evaluate(theta0))}]
         best = Best(0, theta0, history[0]["heldout_loss"])
-        log(_legend(method.name))
+    log(_legend(method.name))
     elapsed0 = history[-1]["elapsed_s"]
     rollouts = history[-1]["rollouts"]
     clock = time.perf_counter()
@@ -115,6 +120,14 @@ def run(
         if checkpoint_every and (it + 1) % checkpoint_every == 0:
             _save(path, {"state": state, "iteration": it + 1, "history": history, "best": best})
     return Run(method.params(state), history, best)
+
+
+def _best_of(history: list[dict]) -> Best:
+    """The `Best` of history rows (a checkpoint from before it was saved): theta from
+    the gain columns, the logs of what `_gain_columns` wrote."""
+    row = min((r for r in history if "heldout_loss" in r), key=lambda r: r["heldout_loss"])
+    theta = np.log(np.array([row[name] for name in NAMES]))
+    return Best(row["iteration"], theta, row["heldout_loss"])
 
 
 def _scalars(evaluation: dict) -> dict:

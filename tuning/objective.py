@@ -51,8 +51,8 @@ def reference_settings(settings: RolloutSettings) -> RolloutSettings:
 class Weights(NamedTuple):
     """Weights of the normalised terms of one scenario's score, and of the worst scenarios.
 
-    The defaults are the balanced point of a measured trade-off (README, "What
-    the tuner optimises"): the approach (transient) and the RMS torque pull
+    The defaults are the balanced point of a measured trade-off (docs/tuner.md, "What
+    it optimises"): the approach (transient) and the RMS torque pull
     against each other, so both weigh most; tracking under slip weighs 2.5,
     the least of 1.5, 1.75, 2 and 2.5 that cleared its 10 % target on each of
     five seeds (1.5 missed it on one, 2 lost the whole-run error on another);

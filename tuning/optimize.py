@@ -1,6 +1,6 @@
 """Auto-tune the robust controller's gains over a distribution of slip scenarios.
 
-    python -m tuning.optimize                    # the default run (~2 min on 2 cores)
+    python -m tuning.optimize                    # the default run (README: measured times)
     python -m tuning.optimize --no-compile-cache # the same, compiling everything afresh
     python -m tuning.optimize --config run.json  # settings from a file; flags override it
     python -m tuning.optimize --help             # every option and its default
@@ -46,13 +46,15 @@ files written to --out:
   checkpoint_<method>.pkl  the optimiser state, every --checkpoint-every iterations
   loss_curves.png, paper_tracking_<method>.png, metric_changes_<method>.png   unless --no-plots
 
-the gains returned: each tuner's final iterate; if that is worse than the initial gains
-on the held-out loss, the evaluated iterate with the lowest held-out loss instead (the
-initial gains among them), with a WARNING and result.json's "selection" saying which.
-A WARNING also names every held-out mean (at dt/4) that the returned gains make worse.
+the gains returned (gains.json; "final_gains" in result.json): each tuner's final
+gains (the gradient tuner's: the mean of its iterates, --average-fraction); if those are
+worse than the initial gains on the held-out loss, instead the gains with the lowest
+held-out loss among those evaluated every --eval-every steps (the initial gains among
+them), with a WARNING and result.json's "selection" saying which. A WARNING also names
+every held-out mean (at dt/4) that the returned gains make worse.
 
 exit status: 0 done; 2 a usage error (nothing run); 3 done, but a tuner ended worse
-than it started on the held-out loss, so its gains are that fallback.
+than it started on the held-out loss, so its gains are that fallback; 1 an error.
 
 config file (--config FILE): a JSON object with any of the keys of config.json (the
 options' names with "_" for "-", e.g. "t_final", "batch_size", "learning_rate"), plus
@@ -91,7 +93,7 @@ DEFAULTS = dict(
     fixed_batch=False,  # True: the same training batch every step
     grad_mode="fwd",  # forward mode, 8 tangents: no memory for the horizon; at this batch, with
     # whole loops as one kernel (wmrjax.devices.configure_cpu), 0.21 s a step against 2.6-19.6 s
-    # for "rev" (README, Performance)
+    # for "rev" (docs/performance.md)
     init_gains=None,  # JSON path; None: Gains.paper()
     bounds=True,  # clip log-gains into tuning.params.Bounds()
     eval_every=5,  # held-out evaluation every k iterations

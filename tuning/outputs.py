@@ -50,7 +50,7 @@ def plot_paper_tracking(path: Path, before, after) -> None:
     and ‖e‖ = ‖ζ - (c, 0)‖ over time, before and after tuning."""
     fig, (ax_xy, ax_e) = plt.subplots(1, 2, figsize=(11, 4))
     ax_xy.plot(*np.asarray(before.target).T, "k--", label="target D")
-    for name, traj in (("Gains.paper()", before), ("tuned", after)):
+    for name, traj in (("initial gains", before), ("returned gains", after)):
         (line,) = ax_xy.plot(*np.asarray(traj.point).T, label=f"{name}: point P")
         ax_xy.plot(
             *np.asarray(traj.pose)[:, :2].T,

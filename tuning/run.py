@@ -299,10 +299,15 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
     fine_before = user_metrics(reference)
     paper = limited(args, paper_scenario())
     paper_before = paper_run(gains0, paper, objective.settings) if args.plots else None
-    results = {}
+    results, warnings = {}, []
     for name, final in finals.items():
-        selection = select(heldout_eval(final)["heldout_loss"], before["heldout_loss"], bests[name])
-        theta = final if selection["returned"] == "final" else bests[name].theta
+        final_eval = heldout_eval(final)
+        selection = select(final_eval["heldout_loss"], before["heldout_loss"], bests[name])
+        theta = bests[name].theta if selection["fallback"] else final
+        if selection["fallback"]:
+            final_report = compare(names, before["per_scenario"], final_eval["per_scenario"])
+            selection["final_gains"] = to_gains(final).to_dict()
+            selection["final_worse_metrics"] = worse_metrics(final_report)
         gains = to_gains(theta)
         after = heldout_eval(theta)
         report = compare(names, before["per_scenario"], after["per_scenario"])
@@ -344,16 +349,18 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
         verdict = "WARNING: an integration artefact" if check["artefact"] else "ok"
         moved = f"{100 * check['relative_change'][worst]:.2f} % ({worst})" if worst else "n/a"
         print(f"[{name}] dt/4 check: the averages move by at most {moved}: {verdict}")
-        for warning in _warnings(name, selection, worse):
-            print(warning)
+        warnings += _warnings(name, selection, worse)
 
     comparison = None
     if len(finals) == 2:
         comparison = compare_tuners(histories)
         print(_format_comparison(comparison))
+    for warning in warnings:
+        print(warning)
 
     result = {
         "worse_than_start": any(r["selection"]["fallback"] for r in results.values()),
+        "warnings": warnings,
         "initial_gains": gains0.to_dict(),
         "objective": {
             "weights": objective.weights._asdict(),
@@ -384,23 +391,23 @@ def select(final_loss: float, initial_loss: float, best: Best) -> dict:
     """Which gains a method returns, as result.json's "selection" records it.
 
     Its final iterate, unless that is worse than the initial gains on the held-out
-    loss (or not finite): then the evaluated iterate with the lowest held-out loss
-    (`Best`; iteration 0 is the initial gains), a fallback. Where the fallback chose,
-    the held-out set served as a validation set.
+    loss (or not finite): then the `Best` evaluated iterate, the one with the lowest
+    held-out loss (iteration 0 is the initial gains), a fallback. Where the fallback
+    chose, the held-out set served as a validation set.
     """
-    if final_loss <= initial_loss:
-        return {
-            "returned": "final",
-            "iteration": None,
-            "fallback": False,
-            "final_heldout_loss": final_loss,
-        }
-    returned = "initial gains" if best.iteration == 0 else "best evaluated iterate"
+    fallback = not final_loss <= initial_loss
+    if not fallback:
+        returned, iteration, loss = "final", None, final_loss
+    else:
+        returned = "initial gains" if best.iteration == 0 else "best evaluated iterate"
+        iteration, loss = best.iteration, best.heldout_loss
     return {
         "returned": returned,
-        "iteration": best.iteration,
-        "fallback": True,
+        "iteration": iteration,
+        "fallback": fallback,
+        "initial_heldout_loss": initial_loss,
         "final_heldout_loss": final_loss,
+        "returned_heldout_loss": loss,
     }
 
 
@@ -412,22 +419,28 @@ def worse_metrics(report: dict) -> dict[str, float]:
     return {**worse, "diverged": more} if more > 0 else worse
 
 
+def _named(worse: dict[str, float]) -> str:
+    return ", ".join(
+        f"{m} (+{v} scenarios)" if m == "diverged" else f"{m} ({100 * v:+.1f} %)"
+        for m, v in worse.items()
+    )
+
+
 def _warnings(name: str, selection: dict, worse: dict[str, float]) -> list[str]:
     """The lines that tell a user the returned gains are a fallback, or worse somewhere."""
     lines = []
     if selection["fallback"]:
+        final_worse = selection["final_worse_metrics"]
         lines.append(
-            f"[{name}] WARNING: the tuned gains were worse than the initial ones on the "
-            f"held-out loss ({selection['final_heldout_loss']:.4f}); returned instead: the "
-            f"{selection['returned']} (iteration {selection['iteration']}), and the run "
-            f"exits with status {WORSE_THAN_START}"
+            f"[{name}] WARNING: the tuner ended worse than it started: held-out loss "
+            f"{selection['final_heldout_loss']:.4f} against {selection['initial_heldout_loss']:.4f}"
+            + (f", worse at dt on {_named(final_worse)}" if final_worse else "")
+            + f"; returned instead: the {selection['returned']} (iteration "
+            f"{selection['iteration']}, held-out loss {selection['returned_heldout_loss']:.4f}); "
+            f"`python -m tuning.optimize` exits with status {WORSE_THAN_START}"
         )
     if worse:
-        named = ", ".join(
-            f"{m} (+{v} scenarios)" if m == "diverged" else f"{m} ({100 * v:+.1f} %)"
-            for m, v in worse.items()
-        )
-        lines.append(f"[{name}] WARNING: the returned gains are worse at dt/4 on: {named}")
+        lines.append(f"[{name}] WARNING: the returned gains are worse at dt/4 on: {_named(worse)}")
     return lines
 
 

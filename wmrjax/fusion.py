@@ -3,8 +3,8 @@
 XLA's CPU fusion pass copies an intermediate into every fused kernel that uses
 it, so a value needed by many outputs (ζ, e, v_c, v̇_c, s, τ of a control law)
 is recomputed many times, stage after stage: on this project's closed loop the
-fused kernels did about ten times the arithmetic of the model (see the
-performance section of the README). An operand of a conditional is a fusion
+fused kernels did about ten times the arithmetic of the model (see
+docs/performance.md). An operand of a conditional is a fusion
 boundary: it is computed once and read from memory by every user. `materialize`
 passes values through such a conditional. Its predicate, `anchor == anchor`,
 is true unless `anchor` is NaN, where the other branch returns NaN: the result

@@ -63,6 +63,17 @@ def _settle_time(traj: Trajectory, settle: float | None):
     return settle
 
 
+def _check_error_start(traj: Trajectory, error_start) -> None:
+    """error_start must lie inside the horizon (checked when concrete)."""
+    if isinstance(traj.t, jax.core.Tracer) or isinstance(error_start, jax.core.Tracer):
+        return
+    t_final = float(traj.t[..., -1].max())
+    if not 0 <= error_start < t_final:
+        raise ValueError(
+            f"error_start must be in [0, t_final) = [0, {t_final:g}) s, got {error_start}"
+        )
+
+
 def trajectory_metrics(
     traj: Trajectory, settle: float | None = None, error_start: float = 0.0
 ) -> Metrics:
@@ -74,6 +85,7 @@ def trajectory_metrics(
     (as `CostConfig.error_start`); default 0, the whole run.
     """
     settle = _settle_time(traj, settle)
+    _check_error_start(traj, error_start)
     if traj.t.ndim > 1:
         return jax.vmap(trajectory_metrics, in_axes=(0, None, None))(traj, settle, error_start)
     t_end = jnp.minimum(traj.t[-1], traj.t_diverged)

@@ -252,14 +252,14 @@ class SampleRanges(NamedTuple):
 
     def check(self) -> None:
         """Raise ValueError naming the first field that is not a finite (low, high) with
-        low <= high, or that leaves its floor (`RANGE_FLOORS`)."""
+        low <= high, or that leaves its floor (`RANGE_FLOORS`); traced values pass."""
         for name, pair in zip(self._fields, self, strict=True):
-            try:
-                low, high = (float(x) for x in pair)
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"ranges.{name} must be a pair (low, high), got {pair!r}"
-                ) from None
+            if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(pair)):
+                continue
+            is_pair = isinstance(pair, tuple | list) and len(pair) == 2
+            if not (is_pair and all(_is_number(x) for x in pair)):
+                raise ValueError(f"ranges.{name} must be a pair (low, high), got {pair!r}")
+            low, high = (float(x) for x in pair)
             if not (math.isfinite(low) and math.isfinite(high) and low <= high):
                 raise ValueError(
                     f"ranges.{name} must be finite with low <= high, got ({low}, {high})"
@@ -272,6 +272,11 @@ class SampleRanges(NamedTuple):
 
 # the lowest value a range may reach: a model needs mass, a slip edge takes time ≥ 0
 RANGE_FLOORS = {"estimate_factor": 1e-3, "slip_ramp": 0.0}
+
+
+def _is_number(x) -> bool:
+    """A real number, a NumPy scalar or a 0-d array; not a bool or a string."""
+    return not isinstance(x, bool | str) and jnp.ndim(x) == 0 and jnp.isrealobj(x)
 
 
 def sample_scenarios(key: Array, n: int, ranges: SampleRanges = SampleRanges()) -> Scenario:

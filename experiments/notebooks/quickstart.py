@@ -55,7 +55,7 @@ print(w.trajectory_metrics(traj, settle=T_FINAL / 2))
 # `Costs.loss`: ∫‖e‖²dt from 3 s, plus a small effort term and the divergence
 # barrier (`CostConfig`).
 # Forward mode (`jax.jacfwd`): eight tangents through the rollout, no memory for
-# the horizon, and faster than reverse mode here (see the README, Performance).
+# the horizon, and faster than reverse mode here (docs/performance.md).
 
 # %%
 cost = w.CostConfig(error_start=3.0, settle=T_FINAL / 2)

@@ -21,7 +21,6 @@ import os
 import tempfile
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from experiments.common import start_notebook
@@ -46,12 +45,10 @@ for controller in ("robust", "fl"):
     print(f"{controller}: {int(costs.diverged.sum())} of {SIZE**2} diverged, {seconds:.1f} s")
 
 # %%
-path = Path(tempfile.mkdtemp()) / "sweep_slip.png"
-plot_grid(path, grid, xs, ys, results, T_FINAL)
-fig, ax = plt.subplots(figsize=(10, 4))
-ax.imshow(plt.imread(path))
-ax.axis("off")
-show(fig, "sweep_slip")
+with tempfile.TemporaryDirectory() as scratch:
+    path = Path(scratch) / "sweep_slip.png"
+    plot_grid(path, grid, xs, ys, results, T_FINAL)  # writes the PNG
+    show(path, "sweep_slip")
 
 # %% [markdown]
 # ## Where does FL break?
