@@ -90,11 +90,10 @@ def _peak_flops() -> dict:
 def _step_flops(w, jax, jnp, gains, scenario, dt) -> float:
     """XLA's FLOP count of one RK4 step of the closed loop, one scenario."""
     from wmrjax.integrators import rk4
-    from wmrjax.rollout import CONTROLLERS, LoopState, closed_loop
-    from wmrjax.saturation import hard_saturation
+    from wmrjax.rollout import LoopState, closed_loop
     from wmrjax.signals import signals_at
 
-    step = rk4(closed_loop(CONTROLLERS["robust"], w.plant_rates, hard_saturation), dt)
+    step = rk4(closed_loop(w.Robust(), w.PaperPlant(), w.HardSaturation()), dt)
     zero = jnp.zeros(())
     y0 = LoopState(scenario.pose0, jnp.zeros(2), w.AdaptiveGains.zeros(), zero, zero, zero)
 
@@ -165,14 +164,14 @@ def _gradients(size: str, reverse: bool = True) -> dict:
     import numpy as np
 
     import wmrjax as w
-    from tuning.params import to_gains, to_vector
 
     t_final, batch = SIZES[size]["t_final"], SIZES[size]["grad_batch"]
     scenarios = w.sample_scenarios(jax.random.PRNGKey(0), batch)
-    theta = to_vector(w.Gains.paper())
+    space = w.gain_space()
+    theta = space.to_vector(w.Gains.paper())
 
     def mean_loss(v, s):
-        return jnp.mean(w.tracking_cost_batch(to_gains(v), s, t_final=t_final).loss)
+        return jnp.mean(w.tracking_cost_batch(space.to_params(v), s, t_final=t_final).loss)
 
     f_compile, f_run, loss64 = _timed(mean_loss, theta, scenarios)
     j_compile, j_run, grad_fwd = _timed(jax.jacfwd(mean_loss), theta, scenarios)
@@ -223,13 +222,12 @@ def run(size: str) -> dict:
 
     import wmrjax as w
     from experiments import numpy_model as nm
-    from tuning.params import to_vector
 
     cfg = SIZES[size]
     t_final, dt = cfg["t_final"], 1e-3
     n_steps = round(t_final / dt)
     gains = w.Gains.paper()
-    flat_gains = np.exp(np.asarray(to_vector(gains)))
+    flat_gains = np.concatenate([np.ravel(x) for x in gains])
     key = jax.random.PRNGKey(0)
     result = {
         "size": size,

@@ -73,8 +73,13 @@ def run_metrics(traj, costs, settle: float) -> dict:
         "reason": w.Reason(int(traj.reason)).name,
         "peak_torque_Nm": float(costs.peak_torque),
         "rms_torque_Nm": float(costs.rms_torque),
-        "final_gamma_hat_m_per_s": float(traj.gamma_hat[end - 1]),
-        "final_y_hat_Nm": float(traj.y_hat[end - 1]),
+        # the robust controller's adaptive gains; null for a controller without them (FL)
+        **{
+            key: float(getattr(traj.controller_state, name)[end - 1])
+            if hasattr(traj.controller_state, name)
+            else None
+            for key, name in (("final_gamma_hat_m_per_s", "gamma_hat"), ("final_y_hat_Nm", "y_hat"))
+        },
     }
     return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in row.items()}
 
@@ -177,11 +182,10 @@ def plot_figures(out: Path, chosen: list[dict], results) -> list[Path]:
             ax = axes[2]
             for run, (traj, _), style in zip(chosen, results, styles, strict=False):
                 if run["controller"] == "robust":
-                    t = np.asarray(traj.t)
-                    series(
-                        ax, t, np.asarray(traj.gamma_hat), traj, f"Γ̂ (m/s), {run['label']}", style
-                    )
-                    series(ax, t, np.asarray(traj.y_hat), traj, f"Ŷ (N·m), {run['label']}", style)
+                    t, state = np.asarray(traj.t), traj.controller_state
+                    label = run["label"]
+                    series(ax, t, np.asarray(state.gamma_hat), traj, f"Γ̂ (m/s), {label}", style)
+                    series(ax, t, np.asarray(state.y_hat), traj, f"Ŷ (N·m), {label}", style)
             ax.set_ylabel("Γ̂ (m/s), Ŷ (N·m)")
             ax.set_yscale("symlog", linthresh=1.0)
             _finish(ax)

@@ -28,6 +28,7 @@ from pathlib import Path
 
 from experiments.common import output_dir
 from tuning import optimize
+from tuning.config import TuneConfig
 from wmrjax.compile_cache import add_compile_cache_flag
 
 DEFAULT_WEIGHTS = (1.0, 2.0, 3.5, 6.0, 10.0)
@@ -136,7 +137,7 @@ def main(argv=None) -> dict:
     if not (math.isfinite(args.weight_no_worse) and args.weight_no_worse >= 0):
         parser.error(f"--weight-no-worse must be finite and >= 0, got {args.weight_no_worse}")
     out = output_dir(args.out, "pareto")
-    default_weight = optimize.DEFAULTS["weight_rms_torque"]
+    default_weight = TuneConfig().weight_rms_torque
 
     points, references = [], None
     for weight in args.weights:

@@ -49,17 +49,17 @@ def run(size: str) -> dict:
     import jax.numpy as jnp
 
     import wmrjax as w
-    from tuning.params import to_gains, to_vector
 
     cfg = SIZES[size]
     base = w.sample_scenarios(jax.random.PRNGKey(0), cfg["batch"])
-    theta = to_vector(w.Gains.paper())
+    space = w.gain_space()
+    theta = space.to_vector(w.Gains.paper())
     rows = {}
     for name, (limit, options) in VARIANTS.items():
         scenarios = base if limit is None else w.torque_limited(base, limit=limit)
 
         def mean_loss(v, s, options=options):
-            costs = w.tracking_cost_batch(to_gains(v), s, t_final=cfg["t_final"], **options)
+            costs = w.tracking_cost_batch(space.to_params(v), s, t_final=cfg["t_final"], **options)
             return jnp.mean(costs.loss)
 
         rows[name] = {

@@ -24,7 +24,6 @@ from tuning.objective import (
     scenario_scores,
     worse_penalty,
 )
-from tuning.params import to_gains, to_vector
 from wmrjax.stiffness import RK4_REAL_LIMIT
 
 T, DT = 2.0, 1e-3
@@ -113,7 +112,7 @@ def test_the_stiffness_term_is_a_hinge_from_its_cushion_to_rk4s_limit(pair):
 
 
 def test_references_are_rolled_out_at_a_quarter_of_the_step():
-    settings = RolloutSettings(1e-3, 20.0, adaptation="bounded")
+    settings = RolloutSettings(1e-3, 20.0, controller=w.Robust(adaptation="bounded"))
     assert reference_settings(settings) == settings._replace(dt=2.5e-4)
 
 
@@ -190,7 +189,7 @@ def test_worse_penalty_counts_each_metric_from_its_margin_below_the_start():
 
 def test_objective_value_adds_the_worse_penalty(pair):
     scenarios, g1, costs, _ = pair
-    objective = Objective(COST, RolloutSettings(DT, T), Weights(), Floors())
+    objective = Objective(COST, RolloutSettings(DT, T), Weights(), Floors(), w.gain_space())
     terms = normalised_terms(costs["g1"], costs["g0"], T, Floors())
     plain = batch_objective(scenario_scores(terms, Weights()), Weights())
     value, _ = objective_value(costs["g1"], costs["g0"], objective)
@@ -204,17 +203,17 @@ def test_objective_value_adds_the_worse_penalty(pair):
 @pytest.mark.slow
 def test_objective_gradient_is_finite_and_moves_every_gain(pair):
     scenarios, g1, costs, _ = pair
-    objective = Objective(COST, RolloutSettings(DT, T), Weights(), Floors())
+    objective = Objective(COST, RolloutSettings(DT, T), Weights(), Floors(), w.gain_space())
 
     def loss(theta):
         return batch_loss(theta, scenarios, costs["g0"], objective)[0]
 
-    theta = to_vector(g1)
+    theta = w.gain_space().to_vector(g1)
     value, grad = jax.value_and_grad(loss)(theta)
     assert np.isfinite(value) and np.all(np.isfinite(grad))
     assert np.all(np.abs(np.asarray(grad)) > 0)
     np.testing.assert_allclose(jax.jacfwd(loss)(theta), grad, rtol=1e-7, atol=1e-12)
-    assert to_gains(theta).lam.shape == (2,)
+    assert w.gain_space().to_params(theta).lam.shape == (2,)
 
 
 @pytest.mark.slow  # 45 s, most of it compiling the forward-mode update
@@ -226,19 +225,19 @@ def test_the_gradient_tuner_returns_the_mean_of_its_last_iterates(pair):
     assert average_start(40, 0.75) == 11 and average_start(40, 0.0) is None
     assert average_start(3, 0.01) == 3  # at least the last iterate
     scenarios = pair[0]
-    objective = Objective(COST, RolloutSettings(DT, 0.6), Weights(), Floors())
+    objective = Objective(COST, RolloutSettings(DT, 0.6), Weights(), Floors(), w.gain_space())
     method = gradient_method(
         objective,
         learning_rate=0.1,
         clip_norm=1.0,
-        bounds=None,
+        box=None,
         decay_steps=4,
         grad_mode="fwd",
         average_from=3,
     )
     reference = batch_costs(w.Gains.paper(), scenarios, COST, RolloutSettings(DT, 0.6))
     batch = Batch(scenarios, reference)
-    state, iterates = method.init(to_vector(w.Gains.paper())), []
+    state, iterates = method.init(w.gain_space().to_vector(w.Gains.paper())), []
     for _ in range(4):
         state, _ = method.step(state, batch)
         iterates.append(np.asarray(state[0]))

@@ -7,12 +7,8 @@ from scipy.integrate import solve_ivp
 
 import wmrjax as w
 from experiments import numpy_model
-from tuning.params import to_vector
 from wmrjax.control import AdaptiveGains
-from wmrjax.plant import plant_rates
-from wmrjax.robust import control
 from wmrjax.rollout import LoopState, closed_loop
-from wmrjax.saturation import hard_saturation
 from wmrjax.signals import signals_at
 
 
@@ -34,7 +30,7 @@ def test_rk4_rollout_matches_dop853():
     gains, sc, t_final = w.Gains.paper(), _smooth_scenario(), 5.0
     tr = w.simulate(gains, sc, t_final=t_final)
     assert not tr.diverged
-    f = closed_loop(control, plant_rates, hard_saturation)
+    f = closed_loop(w.Robust(), w.PaperPlant(), w.HardSaturation())
     args = (gains, sc, w.CostConfig())
 
     def unpack(y):
@@ -59,7 +55,9 @@ def test_rk4_rollout_matches_dop853():
     ref = sol.y[:, -1]
     np.testing.assert_allclose(tr.pose[-1], ref[:3], atol=1e-6)
     np.testing.assert_allclose(tr.wheel_speed[-1], ref[3:5], atol=1e-6)
-    np.testing.assert_allclose([tr.gamma_hat[-1], tr.y_hat[-1]], ref[5:7], atol=1e-6)
+    np.testing.assert_allclose(
+        [tr.controller_state.gamma_hat[-1], tr.controller_state.y_hat[-1]], ref[5:7], atol=1e-6
+    )
 
 
 def test_numpy_model_gives_the_same_costs_on_slip_windows_that_stop():
@@ -76,7 +74,7 @@ def test_numpy_model_gives_the_same_costs_on_slip_windows_that_stop():
     dt, t_final = 1e-3, 5.0
     costs = w.tracking_cost_batch(w.Gains.paper(), batch, dt=dt, t_final=t_final)
     assert not np.any(costs.diverged)
-    gains = np.exp(np.asarray(to_vector(w.Gains.paper())))
+    gains = np.concatenate([np.ravel(x) for x in w.Gains.paper()])
     final = numpy_model.rollout(numpy_model.scenario_arrays(batch), gains, dt, round(t_final / dt))
     np.testing.assert_allclose(final[7], costs.error, rtol=1e-8)
     np.testing.assert_allclose(final[8], costs.torque, rtol=1e-8)

@@ -16,7 +16,7 @@ def test_trajectory_layout(paper_runs):
     tr = paper_runs["robust"]
     n = 20001
     assert tr.t.shape == (n,) and tr.pose.shape == (n, 3) and tr.torque.shape == (n, 2)
-    assert tr.gamma_hat.shape == (n,) and tr.diverged.shape == ()
+    assert tr.controller_state.gamma_hat.shape == (n,) and tr.diverged.shape == ()
     np.testing.assert_allclose(tr.t[-1], 20.0)
     np.testing.assert_allclose(tr.error[0], [3.5, -0.5], rtol=1e-12)
 

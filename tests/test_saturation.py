@@ -82,9 +82,9 @@ def test_conditional_integration_scales_the_torque_and_freezes_the_gains(limited
     first_free = np.argmin(scaled)  # the start transient asks for more than 50 N·m until here
     assert first_free >= 50
     frozen = slice(0, first_free - 1)  # the last step into first_free may adapt in its stages
-    assert np.all(np.asarray(conditional.y_hat[frozen]) == 0.0)
-    assert np.all(np.asarray(conditional.gamma_hat[frozen]) == 0.0)
-    assert paper.y_hat[first_free] > 0.0  # the paper's law winds up meanwhile,
+    assert np.all(np.asarray(conditional.controller_state.y_hat[frozen]) == 0.0)
+    assert np.all(np.asarray(conditional.controller_state.gamma_hat[frozen]) == 0.0)
+    assert paper.controller_state.y_hat[first_free] > 0.0  # the paper's law winds up meanwhile,
     assert paper.diverged and not conditional.diverged  # and loses the target within 1 s
 
 
@@ -203,9 +203,15 @@ def test_bounded_command_keeps_the_approach_short_of_the_target_at_20_Nm():
     feedback = np.linalg.norm(6.0 * np.asarray(bounded.error), axis=1)
     first_free = np.argmax(feedback <= float(braking_speed(scenario.estimate)))
     assert first_free > 500  # the approach binds until here, and meanwhile
-    assert np.all(np.asarray(bounded.gamma_hat[: first_free - 1]) == 0.0)  # Γ̂ stays frozen
-    assert conditional.gamma_hat[first_free - 1] > 0.1  # which conditional integration alone
-    assert bounded.gamma_hat[first_free + 200] > 0.0  # does not do; it adapts after
+    assert np.all(
+        np.asarray(bounded.controller_state.gamma_hat[: first_free - 1]) == 0.0
+    )  # Γ̂ stays frozen
+    assert (
+        conditional.controller_state.gamma_hat[first_free - 1] > 0.1
+    )  # which conditional integration alone
+    assert (
+        bounded.controller_state.gamma_hat[first_free + 200] > 0.0
+    )  # does not do; it adapts after
 
 
 @pytest.mark.parametrize(
@@ -243,4 +249,4 @@ def test_the_controller_scales_to_its_model_and_the_plant_clips_to_the_robot():
     assert np.abs(commanded).max() == pytest.approx(50.0, rel=1e-12)
     assert np.abs(applied).max() == pytest.approx(30.0, rel=1e-12)
     np.testing.assert_allclose(applied, np.clip(commanded, -30.0, 30.0))
-    assert tr.y_hat[50] == 0.0  # it believes in 50 N·m, and freezes above that
+    assert tr.controller_state.y_hat[50] == 0.0  # it believes in 50 N·m, and freezes above that

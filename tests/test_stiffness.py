@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 import wmrjax as w
-from wmrjax import feedback_linearization, robust
 from wmrjax.control import AdaptiveGains
 from wmrjax.robot import mass_matrix
 from wmrjax.stiffness import RK4_REAL_LIMIT, step_stiffness
@@ -32,12 +31,12 @@ def test_inner_gains_of_both_controllers():
     gains = w.Gains.paper()._replace(k=jnp.array([1.5, 3.0]))
     adaptive = AdaptiveGains(jnp.asarray(0.2), jnp.asarray(300.0))
     np.testing.assert_allclose(
-        robust.inner_gain(gains, adaptive, scenario.estimate),
+        w.Robust().inner_gain(gains, adaptive, scenario.estimate),
         np.diag([1.5, 3.0]) + 300.0 / 2.0 * np.eye(2),
         rtol=1e-15,
     )
     # FL on an exact model cancels M: its rates are K itself
-    fl = feedback_linearization.inner_gain(gains, adaptive, scenario.robot)
+    fl = w.FeedbackLinearization().inner_gain(gains, (), scenario.robot)
     np.testing.assert_allclose(step_stiffness(fl, scenario.robot, DT), 3.0 * DT, rtol=1e-12)
 
 
@@ -50,7 +49,7 @@ def test_the_robust_gain_is_the_torque_laws_slope_in_s_at_zero():
 
     np.testing.assert_allclose(
         -jax.jacfwd(s_law)(jnp.zeros(2)),
-        robust.inner_gain(gains, adaptive, w.paper_scenario().estimate),
+        w.Robust().inner_gain(gains, adaptive, w.paper_scenario().estimate),
         rtol=1e-12,
     )
 
@@ -77,11 +76,13 @@ def test_costs_stiffness_is_that_of_the_final_adaptive_gain(pool_pair):
     batch, coarse, _, traj = pool_pair
     gains = w.Gains.paper()
     for i in range(2):
-        adaptive = AdaptiveGains(traj.gamma_hat[i, -1], traj.y_hat[i, -1])
+        adaptive = jax.tree.map(lambda x, i=i: x[i, -1], traj.controller_state)
         robot, model = jax.tree.map(lambda x, i=i: x[i], (batch.robot, batch.estimate))
-        expected = step_stiffness(robust.inner_gain(gains, adaptive, model), robot, DT)
+        expected = step_stiffness(w.Robust().inner_gain(gains, adaptive, model), robot, DT)
         np.testing.assert_allclose(coarse.stiffness[i], expected, rtol=1e-12)
-    assert np.all(np.diff(np.asarray(traj.y_hat), axis=1) >= 0)  # Ŷ only grows: its end is its max
+    assert np.all(
+        np.diff(np.asarray(traj.controller_state.y_hat), axis=1) >= 0
+    )  # Ŷ only grows: its end is its max
 
 
 def test_past_rk4s_limit_the_torque_chatters_and_inside_it_it_does_not(pool_pair):

@@ -10,12 +10,12 @@ import jax
 import numpy as np
 import pytest
 
+import wmrjax as w
 from experiments import pareto
 from tuning import harness, optimize
 from tuning.evaluation import METRICS, named_scenarios
 from tuning.gradient import loss_and_grad
 from tuning.objective import Batch, Floors, Objective, RolloutSettings, Weights, batch_costs
-from tuning.params import to_vector
 from wmrjax import CostConfig, Gains, RobotParams, sample_scenarios
 
 TINY = [
@@ -157,8 +157,11 @@ def test_cmaes_smoke_with_a_config_file(tmp_path):
     saved = json.loads((tmp_path / "cma" / "config.json").read_text())
     assert saved["t_final"] == 2.5  # the command line overrides the file
     assert saved["ranges"]["long_amp"] == [0.1, 0.2] and saved["ranges"]["t_on"] == [1.0, 4.0]
-    assert result["torque_limit"] == 30.0 and result["rollouts"]["adaptation"] == "bounded"
-    assert result["rollouts"]["kinematic_law"] == "point"  # the defaults under a limit
+    assert (
+        result["torque_limit"] == 30.0
+        and result["rollouts"]["controller"]["adaptation"] == "bounded"
+    )
+    assert result["rollouts"]["controller"]["kinematic_law"] == "point"  # under a limit
     per_scenario = run["report"]["per_scenario"]  # the report is measured under the limit
     assert max(row["peak_torque"]["after"] for row in per_scenario.values()) <= 30.0
 
@@ -166,10 +169,12 @@ def test_cmaes_smoke_with_a_config_file(tmp_path):
 @pytest.mark.slow
 def test_forward_and_reverse_gradients_agree():
     scenarios = sample_scenarios(jax.random.PRNGKey(5), 2)
-    theta = to_vector(Gains.paper()) + 0.1  # away from the reference: every term moves
+    theta = (
+        w.gain_space().to_vector(Gains.paper()) + 0.1
+    )  # away from the reference: every term moves
     settings = RolloutSettings(dt=1e-3, t_final=2.5)
     cost = CostConfig(error_start=1.0, settle=1.5)
-    objective = Objective(cost, settings, Weights(), Floors())
+    objective = Objective(cost, settings, Weights(), Floors(), w.gain_space())
     batch = Batch(scenarios, batch_costs(Gains.paper(), scenarios, cost, settings))
     (v_rev, _), g_rev = jax.jit(loss_and_grad(objective, "rev"))(theta, batch)
     (v_fwd, _), g_fwd = jax.jit(loss_and_grad(objective, "fwd"))(theta, batch)
@@ -179,12 +184,21 @@ def test_forward_and_reverse_gradients_agree():
 
 
 def test_the_cli_choices_are_the_librarys():
-    from wmrjax.rollout import CHOICES
+    from wmrjax.kinematic_law import KINEMATIC_LAWS
+    from wmrjax.plants import PLANTS
+    from wmrjax.robust import ADAPTATIONS
+    from wmrjax.saturation import SATURATIONS
 
     parser = optimize.build_parser()
-    for name in ("adaptation", "kinematic_law", "saturation", "plant"):
+    library = {
+        "adaptation": ADAPTATIONS,
+        "kinematic_law": KINEMATIC_LAWS,
+        "saturation": SATURATIONS,
+        "plant": PLANTS,
+    }
+    for name, names in library.items():
         (action,) = [a for a in parser._actions if a.dest == name]
-        assert sorted(action.choices) == sorted(CHOICES[name])
+        assert sorted(action.choices) == sorted(names)
 
 
 def test_nulls_in_a_config_file_mean_the_defaults_that_depend_on_the_limit(tmp_path):
@@ -289,7 +303,7 @@ def test_the_run_under_20_Nm_keeps_every_heldout_target(tmp_path):
     # hard slip onsets that the paper's kinematic law loses under this limit
     args = ["--torque-limit", "20", "--heldout-size", "4", "--eval-every", "40", "--no-plots"]
     result = optimize.main([*args, "--no-compile-cache", "--out", str(tmp_path)])
-    assert result["rollouts"]["kinematic_law"] == "point"
+    assert result["rollouts"]["controller"]["kinematic_law"] == "point"
     report = result["methods"]["gradient"]["report_dt4"]
     assert report["diverged"]["after"] == 0
     settled = [row["max_error_settled"]["after"] for row in report["per_scenario"].values()]
@@ -422,6 +436,7 @@ def test_the_harness_keeps_the_best_evaluated_iterate_across_a_resume(tmp_path, 
         return run(
             method,
             np.zeros(8),
+            space=w.gain_space(),
             iterations=4,
             train_batch=lambda it: None,
             evaluate=lambda theta: {"heldout_loss": losses[float(theta[0])]},
@@ -435,7 +450,9 @@ def test_the_harness_keeps_the_best_evaluated_iterate_across_a_resume(tmp_path, 
     theta, history, best = go(resume=False)
     assert theta[0] == 4.0 and best.iteration == 2 and best.heldout_loss == 3.0
     np.testing.assert_array_equal(best.theta, np.full(8, 2.0))
-    again = _best_of(history)  # an older checkpoint: the best from the history's gain columns
+    again = _best_of(
+        history, w.gain_space()
+    )  # an older checkpoint: the best from the history's gain columns
     assert again.iteration == 2 and again.heldout_loss == 3.0
     np.testing.assert_allclose(again.theta, best.theta, rtol=1e-15)
     save = harness._save
@@ -474,3 +491,67 @@ def test_a_run_that_ends_worse_returns_the_initial_gains_and_exits_3(tmp_path):
     assert "tracking_error" in selection["final_worse_metrics"]
     assert Gains.load(tmp_path / "gains.json").to_dict() == result["initial_gains"]
     assert result["methods"]["gradient"]["heldout_loss_change"] == 0.0
+
+
+def test_the_command_line_is_the_config_and_a_default_is_written_once():
+    from tuning.config import FIELDS, TuneConfig
+
+    parsed = optimize.parse_args([])
+    expected = TuneConfig().with_presets()
+    for name in FIELDS:
+        if name != "ranges":
+            assert getattr(parsed, name) == getattr(expected, name), name
+    parser = optimize.build_parser()
+    dests = {a.dest for a in parser._actions}
+    assert {n for n, f in FIELDS.items() if f.metadata["cli"]} <= dests
+    limited = optimize.parse_args(["--torque-limit", "20"])
+    assert (limited.adaptation, limited.kinematic_law) == ("bounded", "point")
+
+
+def test_a_saved_config_is_versioned_and_an_old_one_migrated(tmp_path, capsys):
+    from tuning.config import VERSION, TuneConfig
+
+    old = TuneConfig().to_dict()
+    for name in ("version", "controller", "kinematic_law", "weight_no_worse"):
+        old.pop(name)
+    (tmp_path / "config.json").write_text(json.dumps(old))
+    config = optimize.parse_args(["--resume", "--out", str(tmp_path)])
+    assert config.version == VERSION and config.controller == "robust"
+    assert config.kinematic_law == "paper" and config.weight_no_worse == 0.0  # as they ran
+    (tmp_path / "config.json").write_text(json.dumps({**old, "version": VERSION + 1}))
+    with pytest.raises(SystemExit):
+        optimize.parse_args(["--resume", "--out", str(tmp_path)])
+    assert "newer than this wmrjax reads" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_tune_is_a_library_function_on_the_users_objects(tmp_path):
+    from tuning.config import TuneConfig
+    from tuning.run import tune
+
+    jax.config.update("jax_enable_x64", True)
+    config = TuneConfig(
+        iterations=2,
+        batch_size=2,
+        pool_size=2,
+        heldout_size=1,
+        t_final=1.0,
+        error_start=0.5,
+        eval_every=1,
+        plots=False,
+        out=str(tmp_path),
+        compile_cache=False,
+    ).with_presets()
+    controller = w.FeedbackLinearization(kinematic_law="point")
+    result = tune(config, controller, w.Gains.paper())
+    assert result["controller"] == repr(controller)
+    assert result["rollouts"]["controller"] == {
+        "type": "FeedbackLinearization",
+        "kinematic_law": "point",
+    }
+    assert (
+        w.Gains.load(tmp_path / "gains.json").to_dict()
+        == result["methods"]["gradient"]["final_gains"]
+    )
+    with open(tmp_path / "history.csv") as f:
+        assert "lam1" in f.readline()

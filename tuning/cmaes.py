@@ -1,4 +1,4 @@
-"""Black-box baseline: CMA-ES (package `cma`) on the same log-parameters and objective."""
+"""Black-box baseline: CMA-ES (package `cma`) on the same coordinates and objective."""
 
 import cma
 import jax
@@ -6,7 +6,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from tuning.objective import Objective, batch_loss
-from tuning.params import Bounds
 from tuning.tuner import Method, StepInfo
 
 
@@ -15,10 +14,13 @@ def cmaes_method(
     *,
     sigma0: float,
     popsize: int | None,
-    bounds: Bounds | None,
+    box: tuple | None,
     seed: int,
 ) -> Method:
-    """CMA-ES as a `Method`: each population is scored in one call vmapped over gains."""
+    """CMA-ES as a `Method`: each population is scored in one call vmapped over θ.
+
+    box: (low, high) of θ (`ParamSpace.box`), cma's bounds; None: unbounded.
+    """
 
     @jax.jit
     def population_loss(thetas, batch):
@@ -32,9 +34,8 @@ def cmaes_method(
         options = {"seed": seed + 1, "verbose": -9}  # cma treats seed 0 as "random"
         if popsize:
             options["popsize"] = popsize
-        if bounds is not None:
-            low, high = bounds.log_arrays()
-            options["bounds"] = [list(low), list(high)]
+        if box is not None:
+            options["bounds"] = [list(box[0]), list(box[1])]
         return cma.CMAEvolutionStrategy(np.asarray(theta0, dtype=float), sigma0, options)
 
     def step(es, batch):

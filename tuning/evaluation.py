@@ -8,17 +8,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from tuning.objective import Objective, RolloutSettings, batch_costs, objective_value
-from tuning.params import to_gains
 from wmrjax import (
     Costs,
-    Gains,
     SampleRanges,
+    SaveAt,
     Scenario,
     figure_eight,
     heavier_robot,
     paper_scenario,
+    rollout,
     sample_scenarios,
-    simulate,
     slip_window,
     stack_scenarios,
 )
@@ -77,17 +76,15 @@ def heldout_set(seed: int, n: int, ranges: SampleRanges) -> tuple[list[str], Sce
     return names, batch
 
 
-@functools.partial(jax.jit, static_argnames=("settings", "controller"))
-def _costs(gains, scenarios, cost, settings, controller):
-    return batch_costs(gains, scenarios, cost, settings, controller)
+@functools.partial(jax.jit, static_argnames=("settings",))
+def _costs(params, scenarios, cost, settings):
+    return batch_costs(params, scenarios, cost, settings)
 
 
-def costs_of(
-    gains: Gains, scenarios: Scenario, objective: Objective, settings=None, controller="robust"
-) -> Costs:
+def costs_of(params, scenarios: Scenario, objective: Objective, settings=None) -> Costs:
     """Per-scenario `Costs` of a batch as NumPy arrays; settings: default the objective's."""
     settings = objective.settings if settings is None else settings
-    return jax.tree.map(np.asarray, _costs(gains, scenarios, objective.cost, settings, controller))
+    return jax.tree.map(np.asarray, _costs(params, scenarios, objective.cost, settings))
 
 
 def user_metrics(costs: Costs) -> dict[str, np.ndarray]:
@@ -109,10 +106,10 @@ def user_metrics(costs: Costs) -> dict[str, np.ndarray]:
     }
 
 
-def evaluate(gains: Gains, heldout: Scenario, reference: Costs, objective: Objective) -> dict:
+def evaluate(params, heldout: Scenario, reference: Costs, objective: Objective) -> dict:
     """Held-out loss, the mean of each metric (over the scenarios where it is defined),
     the number diverged, and the per-scenario metrics (lists)."""
-    costs = costs_of(gains, heldout, objective)
+    costs = costs_of(params, heldout, objective)
     metrics = user_metrics(costs)
     row = {"heldout_loss": float(objective_value(costs, reference, objective)[0])}
     row.update({f"heldout_{name}": mean_of_defined(metrics[name]) for name in METRICS})
@@ -122,8 +119,8 @@ def evaluate(gains: Gains, heldout: Scenario, reference: Costs, objective: Objec
 
 
 def evaluate_theta(theta, heldout, reference, objective) -> dict:
-    """`evaluate` at log-parameters theta."""
-    return evaluate(to_gains(theta), heldout, reference, objective)
+    """`evaluate` at θ, the coordinates of `objective.space`."""
+    return evaluate(objective.space.to_params(theta), heldout, reference, objective)
 
 
 def mean_of_defined(values: np.ndarray) -> float:
@@ -157,6 +154,8 @@ def compare(names: list[str], before: dict, after: dict) -> dict:
     return {"average": average, "diverged": diverged, "per_scenario": per_scenario}
 
 
-def paper_run(gains: Gains, scenario: Scenario, settings: RolloutSettings):
-    """The recorded rollout of the robust controller on one scenario, for the tracking plot."""
-    return simulate(gains, scenario, **settings._asdict())
+def paper_run(params, scenario: Scenario, settings: RolloutSettings):
+    """The recorded rollout of the settings' controller on one scenario, for the tracking plot."""
+    return rollout(
+        settings.controller, params, scenario, save=SaveAt(steps=True), **settings.options()
+    )

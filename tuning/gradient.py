@@ -1,11 +1,11 @@
-"""Gradient tuner: optax Adam on the log-gains, robust to cliffs in the loss."""
+"""Gradient tuner: optax Adam on the parameter space's coordinates (log-gains), robust to
+cliffs in the loss."""
 
 import jax
 import jax.numpy as jnp
 import optax
 
 from tuning.objective import Objective, batch_loss
-from tuning.params import Bounds, project
 from tuning.tuner import Method, StepInfo
 from wmrjax.devices import replicate
 
@@ -30,8 +30,8 @@ def loss_and_grad(objective: Objective, grad_mode: str):
 
     batch: a `tuning.objective.Batch` (scenarios and their reference costs).
 
-    Forward mode pushes eight tangents through the rollout: memory independent of
-    the horizon, and the same gradient as reverse mode.
+    Forward mode pushes one tangent per parameter (eight for the gains) through the
+    rollout: memory independent of the horizon, and the same gradient as reverse mode.
     """
 
     def loss(theta, batch):
@@ -58,7 +58,7 @@ def gradient_method(
     *,
     learning_rate: float,
     clip_norm: float,
-    bounds: Bounds | None,
+    box: tuple | None,
     decay_steps: int,
     lr_final: float = 1.0,
     grad_mode: str = "rev",
@@ -67,6 +67,8 @@ def gradient_method(
 ) -> Method:
     """The default tuner as a `Method`; its state is (theta, optimizer state, steps
     taken, average of the iterates, how many it holds).
+
+    box: (low, high) of θ that each update is clipped into (`ParamSpace.box`); None: none.
 
     average_from: the returned gains are the mean of the log-gains after each
     update from this one on (Polyak-Ruppert averaging: the iterates of a noisy
@@ -81,7 +83,8 @@ def gradient_method(
     def update(theta, opt_state, batch):
         (loss, (_, costs)), grad = value_and_grad(theta, batch)
         updates, opt_state = optimizer.update(grad, opt_state, theta)
-        theta = project(optax.apply_updates(theta, updates), bounds)
+        theta = optax.apply_updates(theta, updates)
+        theta = theta if box is None else jnp.clip(theta, *box)
         return theta, opt_state, loss, jnp.linalg.norm(grad), jnp.sum(costs.diverged)
 
     def step(state, batch):

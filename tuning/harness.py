@@ -8,8 +8,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from tuning.params import NAMES
 from tuning.tuner import Method
+from wmrjax import ParamSpace
 
 CHECKPOINT = "checkpoint_{}.pkl"
 
@@ -30,10 +30,6 @@ class Run(NamedTuple):
     best: Best
 
 
-def _gain_columns(theta) -> dict:
-    return {name: float(v) for name, v in zip(NAMES, np.exp(np.asarray(theta)), strict=True)}
-
-
 def _legend(method: str) -> str:
     """What the columns of `_progress` mean, printed once before the first line."""
     loss = (
@@ -51,8 +47,8 @@ def _legend(method: str) -> str:
     )
 
 
-def _progress(method: str, row: dict) -> str:
-    gains = " ".join(f"{n}={row[n]:.3g}" for n in NAMES)
+def _progress(method: str, row: dict, names) -> str:
+    gains = " ".join(f"{n}={row[n]:.3g}" for n in names)
     held = f" heldout {row['heldout_loss']:.4f}" if "heldout_loss" in row else ""
     grad = "" if np.isnan(row["grad_norm"]) else f" |g| {row['grad_norm']:.2e}"
     return (
@@ -65,6 +61,7 @@ def run(
     method: Method,
     theta0,
     *,
+    space: ParamSpace,
     iterations: int,
     train_batch: Callable[[int], object],
     evaluate: Callable[[object], dict],
@@ -77,6 +74,7 @@ def run(
     """Run `iterations` steps of `method`; returns its final theta, the history rows
     and the `Best` evaluated iterate.
 
+    space: the parameters' space; the rows have a column per entry (`ParamSpace.columns`).
     Row 0 is the evaluation of theta0. With `resume`, the latest checkpoint of
     this method in out_dir is restored and the run continues where it stopped.
     """
@@ -85,7 +83,7 @@ def run(
         with open(path, "rb") as f:
             saved = pickle.load(f)
         state, start, history = saved["state"], saved["iteration"], saved["history"]
-        best = saved["best"] if "best" in saved else _best_of(history)  # an older checkpoint
+        best = saved["best"] if "best" in saved else _best_of(history, space)  # older
         log(f"[{method.name}] resumed from {path} at iteration {start}")
     else:
         state, start = method.init(theta0), 0
@@ -98,7 +96,7 @@ def run(
             "rollouts": 0,
             "elapsed_s": 0.0,
         }
-        history = [{**first, **_gain_columns(theta0), **_scalars(evaluate(theta0))}]
+        history = [{**first, **space.columns(theta0), **_scalars(evaluate(theta0))}]
         best = Best(0, theta0, history[0]["heldout_loss"])
     log(_legend(method.name))
     elapsed0 = history[-1]["elapsed_s"]
@@ -114,20 +112,19 @@ def run(
             if row["heldout_loss"] < best.heldout_loss:
                 best = Best(it + 1, theta, row["heldout_loss"])
         row["elapsed_s"] = elapsed0 + time.perf_counter() - clock
-        row.update(_gain_columns(theta))
+        row.update(space.columns(theta))
         history.append(row)
-        log(_progress(method.name, row))
+        log(_progress(method.name, row, space.names()))
         if checkpoint_every and (it + 1) % checkpoint_every == 0:
             _save(path, {"state": state, "iteration": it + 1, "history": history, "best": best})
     return Run(method.params(state), history, best)
 
 
-def _best_of(history: list[dict]) -> Best:
+def _best_of(history: list[dict], space: ParamSpace) -> Best:
     """The `Best` of history rows (a checkpoint from before it was saved): theta from
-    the gain columns, the logs of what `_gain_columns` wrote."""
+    the parameter columns (`ParamSpace.from_columns`)."""
     row = min((r for r in history if "heldout_loss" in r), key=lambda r: r["heldout_loss"])
-    theta = np.log(np.array([row[name] for name in NAMES]))
-    return Best(row["iteration"], theta, row["heldout_loss"])
+    return Best(row["iteration"], space.from_columns(row), row["heldout_loss"])
 
 
 def _scalars(evaluation: dict) -> dict:

@@ -13,27 +13,52 @@ A stiffness term keeps the inner loop integrable at the rollout's step: past
 RK4's limit the torque chatters at dt and the gradient follows the chatter.
 """
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jax import Array
 
-from tuning.params import to_gains
-from wmrjax import CostConfig, Costs, Gains, Scenario, tracking_cost_batch
+from wmrjax import (
+    Controller,
+    CostConfig,
+    Costs,
+    HardSaturation,
+    PaperPlant,
+    ParamSpace,
+    Plant,
+    Robust,
+    Saturation,
+    Scenario,
+    rollout_batch,
+)
 from wmrjax.layers import safe_sqrt
 from wmrjax.stiffness import RK4_REAL_LIMIT
 
 
 class RolloutSettings(NamedTuple):
-    """Static settings of every rollout of a run (the options of `wmrjax.tracking_cost`)."""
+    """Static settings of every rollout of a run (the options of `wmrjax.rollout`)."""
 
     dt: float  # s
     t_final: float  # s
-    adaptation: str = "paper"  # the robust controller's adaptive laws
-    saturation: str = "hard"  # how a torque limit clips the torque
-    plant: str = "paper"  # the robot's dynamics
-    kinematic_law: str = "paper"  # where the outer law takes h: at ζ (15) or at ζ_d ("point")
+    controller: Controller = Robust()  # the controller tuned
+    plant: Plant = PaperPlant()  # the robot's dynamics
+    saturation: Saturation = HardSaturation()  # how a torque limit clips the torque
+
+    def describe(self) -> dict:
+        """The settings as JSON-able values: each object as its class name and fields."""
+
+        def plain(value):
+            if not dataclasses.is_dataclass(value):
+                return value
+            return {"type": type(value).__name__, **dataclasses.asdict(value)}
+
+        return {name: plain(value) for name, value in self._asdict().items()}
+
+    def options(self) -> dict:
+        """The keyword arguments of `wmrjax.rollout` but the controller's."""
+        return dict(plant=self.plant, saturation=self.saturation, dt=self.dt, t_final=self.t_final)
 
 
 def reference_settings(settings: RolloutSettings) -> RolloutSettings:
@@ -205,15 +230,10 @@ def worse_penalty(terms: Terms) -> Array:
     )
 
 
-def batch_costs(
-    gains: Gains,
-    scenarios: Scenario,
-    cost: CostConfig,
-    settings: RolloutSettings,
-    controller: str = "robust",
-) -> Costs:
-    """Per-scenario `Costs` (leading axis = batch), the batch split over all devices."""
-    return tracking_cost_batch(gains, scenarios, cost, controller=controller, **settings._asdict())
+def batch_costs(params, scenarios: Scenario, cost: CostConfig, settings: RolloutSettings) -> Costs:
+    """Per-scenario `Costs` (leading axis = batch) of the settings' controller with
+    parameters `params`, the batch split over all devices."""
+    return rollout_batch(settings.controller, params, scenarios, cost=cost, **settings.options())
 
 
 class Batch(NamedTuple):
@@ -224,12 +244,16 @@ class Batch(NamedTuple):
 
 
 class Objective(NamedTuple):
-    """What the tuners minimise, with everything it needs but the gains and the batch."""
+    """What the tuners minimise, with everything it needs but the parameters and the batch.
+
+    space: the parameters' space; the tuners search its coordinates θ.
+    """
 
     cost: CostConfig
     settings: RolloutSettings
     weights: Weights
     floors: Floors
+    space: ParamSpace
 
 
 def objective_value(costs: Costs, reference: Costs, objective: Objective):
@@ -242,10 +266,11 @@ def objective_value(costs: Costs, reference: Costs, objective: Objective):
 
 
 def batch_loss(theta: Array, scenarios: Scenario, reference: Costs, objective: Objective):
-    """(batch objective, (per-scenario Terms, Costs)) for log-parameters theta (8,).
+    """(batch objective, (per-scenario Terms, Costs)) at θ, the coordinates of `objective.space`.
 
-    reference: the initial gains' `Costs` on the same scenarios.
+    reference: the initial parameters' `Costs` on the same scenarios.
     """
-    costs = batch_costs(to_gains(theta), scenarios, objective.cost, objective.settings)
+    params = objective.space.to_params(theta)
+    costs = batch_costs(params, scenarios, objective.cost, objective.settings)
     loss, terms = objective_value(costs, reference, objective)
     return loss, (terms, costs)

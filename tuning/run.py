@@ -1,15 +1,18 @@
 """One tuning run end to end: set up, tune, evaluate, check at dt/4, write outputs."""
 
 import math
+import platform
 import time
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import jaxlib
 import numpy as np
 import optax
 
 from tuning.cmaes import cmaes_method
+from tuning.config import TuneConfig
 from tuning.evaluation import (
     METRICS,
     compare,
@@ -27,7 +30,6 @@ from tuning.objective import (
     Floors,
     Objective,
     RolloutSettings,
-    Weights,
     batch_costs,
     batch_loss,
     reference_settings,
@@ -39,9 +41,10 @@ from tuning.outputs import (
     write_history,
     write_json,
 )
-from tuning.params import Bounds, project, to_gains, to_vector
 from wmrjax import (
+    Controller,
     CostConfig,
+    FeedbackLinearization,
     Gains,
     SampleRanges,
     Scenario,
@@ -50,34 +53,44 @@ from wmrjax import (
     torque_limited,
 )
 from wmrjax.devices import replicate
+from wmrjax.plants import PLANTS
+from wmrjax.registry import build_controller
+from wmrjax.saturation import SATURATIONS
 
 DT_CHECK_TOLERANCE = 0.02  # relative change of an average metric at dt/4 that flags an artefact
 REACH_TOLERANCE = 0.02  # the comparison also times "within 2 % of the other's best"
 WORSE_THAN_START = 3  # exit status of a run whose tuner ended worse than it started
 
 
-def objective_of(args) -> Objective:
-    """The `Objective` of the settings of `tuning.optimize`."""
+def controller_of(config: TuneConfig) -> Controller:
+    """The controller of a config: `controller` with the options among its fields (the
+    robust controller's adaptation and kinematic_law)."""
+    return build_controller(
+        config.controller, adaptation=config.adaptation, kinematic_law=config.kinematic_law
+    )
+
+
+def objective_of(config: TuneConfig, controller: Controller) -> Objective:
+    """The `Objective` of a config for `controller`."""
     cost = CostConfig(
-        error_start=args.error_start, barrier_width=args.barrier_width, settle=args.settle
+        error_start=config.error_start, barrier_width=config.barrier_width, settle=config.settle
     )
-    weights = Weights(**{name: getattr(args, f"weight_{name}") for name in Weights._fields})
+    weights = config.weights()
     settings = RolloutSettings(
-        dt=args.dt,
-        t_final=args.t_final,
-        adaptation=args.adaptation,
-        kinematic_law=args.kinematic_law,
-        saturation=args.saturation,
-        plant=args.plant,
+        dt=config.dt,
+        t_final=config.t_final,
+        controller=controller,
+        plant=PLANTS[config.plant],
+        saturation=SATURATIONS[config.saturation],
     )
-    return Objective(cost, settings, weights, Floors())
+    return Objective(cost, settings, weights, Floors(), controller.space())
 
 
-def limited(args, scenarios: Scenario) -> Scenario:
+def limited(config, scenarios: Scenario) -> Scenario:
     """The scenarios with the run's --torque-limit on the true robot and the model, if any."""
-    if args.torque_limit is None:
+    if config.torque_limit is None:
         return scenarios
-    return torque_limited(scenarios, limit=args.torque_limit)
+    return torque_limited(scenarios, limit=config.torque_limit)
 
 
 def average_start(iterations: int, fraction: float) -> int | None:
@@ -88,26 +101,26 @@ def average_start(iterations: int, fraction: float) -> int | None:
     return iterations - max(1, round(fraction * iterations)) + 1
 
 
-def _methods(args, objective, bounds):
+def _methods(config, objective, box):
     gradient = gradient_method(
         objective,
-        learning_rate=args.learning_rate,
-        clip_norm=args.clip_norm,
-        bounds=bounds,
-        decay_steps=args.iterations,
-        lr_final=args.lr_final,
-        grad_mode=args.grad_mode,
-        average_from=average_start(args.iterations, args.average_fraction),
+        learning_rate=config.learning_rate,
+        clip_norm=config.clip_norm,
+        box=box,
+        decay_steps=config.iterations,
+        lr_final=config.lr_final,
+        grad_mode=config.grad_mode,
+        average_from=average_start(config.iterations, config.average_fraction),
     )
     cmaes = cmaes_method(
         objective,
-        sigma0=args.cmaes_sigma,
-        popsize=args.cmaes_popsize,
-        bounds=bounds,
-        seed=args.seed,
+        sigma0=config.cmaes_sigma,
+        popsize=config.cmaes_popsize,
+        box=box,
+        seed=config.seed,
     )
-    iterations = {"gradient": args.iterations, "cmaes": args.cmaes_generations}
-    chosen = ["gradient", "cmaes"] if args.method == "both" else [args.method]
+    iterations = {"gradient": config.iterations, "cmaes": config.cmaes_generations}
+    chosen = ["gradient", "cmaes"] if config.method == "both" else [config.method]
     return [(m, iterations[m.name]) for m in (gradient, cmaes) if m.name in chosen]
 
 
@@ -176,20 +189,20 @@ def _best_heldout(history: list[dict]) -> float:
     return min(row["heldout_loss"] for row in history if "heldout_loss" in row)
 
 
-def _training_batches(args, ranges: SampleRanges, gains0: Gains, objective: Objective):
+def _training_batches(config, ranges: SampleRanges, params0, objective: Objective):
     """train_batch(iteration) -> `Batch`: a draw without replacement from a fixed pool of
     `pool_size` scenarios whose reference costs (at dt/4) are computed once."""
-    key = jax.random.PRNGKey(args.seed)
-    pool = limited(args, sample_scenarios(key, args.pool_size, ranges))
-    # gains0 closed over (a compile-time constant): passed as an argument, as `costs_of`
+    key = jax.random.PRNGKey(config.seed)
+    pool = limited(config, sample_scenarios(key, config.pool_size, ranges))
+    # params0 closed over (a compile-time constant): passed as an argument, as `costs_of`
     # does, it changes the last bits of the references, and the tuned gains with them
     cost, settings = objective.cost, reference_settings(objective.settings)
-    reference = jax.jit(lambda sc: batch_costs(gains0, sc, cost, settings))(pool)
+    reference = jax.jit(lambda sc: batch_costs(params0, sc, cost, settings))(pool)
 
     def train_batch(iteration):
-        draw = 0 if args.fixed_batch else iteration + 1
-        index = jax.random.permutation(jax.random.fold_in(key, draw), args.pool_size)
-        index = index[: args.batch_size]
+        draw = 0 if config.fixed_batch else iteration + 1
+        index = jax.random.permutation(jax.random.fold_in(key, draw), config.pool_size)
+        index = index[: config.batch_size]
         return Batch(*jax.tree.map(lambda x: x[index], (pool, reference)))
 
     return train_batch
@@ -206,12 +219,12 @@ def _format_report(report: dict, label: str) -> str:
     return "\n".join(lines)
 
 
-def _format_baseline(fl: dict, names: list[str]) -> str:
-    """The baseline, FL with the initial gains, on the held-out set, in one line."""
+def _format_baseline(fl: dict, names: list[str], gains: str) -> str:
+    """The baseline, FL with `gains` (their description), on the held-out set, in one line."""
     lost = int(np.sum(fl["diverged"]))
     torque, error = (mean_of_defined(fl[m]) for m in ("rms_torque", "whole_error"))
     return (
-        f"baseline: feedback linearization (FL) with the initial gains diverges on {lost} of "
+        f"baseline: feedback linearization (FL) with {gains} diverges on {lost} of "
         f"{len(names)} held-out scenarios; over their healthy windows, RMS torque "
         f"{torque:.4g} N·m, ∫‖e‖²dt {error:.4g} m²·s"
     )
@@ -250,20 +263,41 @@ def _dt_check(coarse: dict, fine: dict) -> dict:
     }
 
 
-def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
-    """Tune from gains0 with the settings `args` (those of `tuning.optimize`); write to out."""
+def _baseline(config, objective: Objective, params0, heldout) -> tuple[dict, str]:
+    """FL's held-out metrics, with params0 if they are `Gains`, else `Gains.paper()`."""
+    gains, label = (params0, "the initial gains")
+    if not isinstance(params0, Gains):
+        gains, label = Gains.paper(), "Gains.paper()"
+    fl = FeedbackLinearization(kinematic_law=config.kinematic_law)
+    settings = objective.settings._replace(controller=fl)
+    return user_metrics(costs_of(gains, heldout, objective, settings)), label
+
+
+def tune(config: TuneConfig, controller: Controller, params0=None, *, resume: bool = False) -> dict:
+    """Tune `controller` from params0 (default: its `default_params()`) as `config` says;
+    write everything to `config.out` and return what result.json holds.
+
+    config: a `TuneConfig` with its presets applied (`TuneConfig.with_presets`; the
+    command line does it); resume: continue from the checkpoints in config.out.
+    Set the precision (jax_enable_x64, `config.float32`) before calling.
+    """
     started = time.perf_counter()
-    objective = objective_of(args)
-    bounds = Bounds() if args.bounds else None
-    theta0 = replicate(project(to_vector(gains0), bounds))  # one placement: compile once
-    gains0 = to_gains(theta0)
-    heldout_seed = args.seed + 1000 if args.heldout_seed is None else args.heldout_seed
-    ranges = SampleRanges(**{k: tuple(v) for k, v in args.ranges.items()})
-    names, heldout = heldout_set(heldout_seed, args.heldout_size, ranges)
-    heldout = limited(args, heldout)
+    out = Path(config.out)
+    params0 = controller.default_params() if params0 is None else params0
+    controller.check_params(params0)
+    objective = objective_of(config, controller)
+    space = objective.space
+    box = space.box() if config.bounds else None
+    theta0 = space.to_vector(params0)
+    theta0 = replicate(theta0 if box is None else jnp.clip(theta0, *box))  # compile once
+    params0 = space.to_params(theta0)
+    heldout_seed = config.seed + 1000 if config.heldout_seed is None else config.heldout_seed
+    ranges = SampleRanges(**{k: tuple(v) for k, v in config.ranges.items()})
+    names, heldout = heldout_set(heldout_seed, config.heldout_size, ranges)
+    heldout = limited(config, heldout)
     fine_settings = reference_settings(objective.settings)  # also the dt/4 check's step
-    reference = costs_of(gains0, heldout, objective, fine_settings)
-    train_batch = _training_batches(args, ranges, gains0, objective)
+    reference = costs_of(params0, heldout, objective, fine_settings)
+    train_batch = _training_batches(config, ranges, params0, objective)
 
     evaluations = {}  # theta bytes -> evaluation: the harness and the report ask for the same ones
 
@@ -278,27 +312,28 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
     train_loss_before = float(train_loss(theta0))
     before = heldout_eval(theta0)
     print(f"before: held-out loss {before['heldout_loss']:.4f}", flush=True)
-    fl_before = user_metrics(costs_of(gains0, heldout, objective, controller="fl"))
-    print(_format_baseline(fl_before, names), flush=True)
+    fl_before, fl_gains = _baseline(config, objective, params0, heldout)
+    print(_format_baseline(fl_before, names, fl_gains), flush=True)
 
     histories, finals, bests = {}, {}, {}
-    for method, iterations in _methods(args, objective, bounds):
+    for method, iterations in _methods(config, objective, box):
         theta, history, best = run(
             method,
             theta0,
+            space=space,
             iterations=iterations,
             train_batch=train_batch,
             evaluate=heldout_eval,
-            eval_every=args.eval_every,
-            checkpoint_every=args.checkpoint_every,
+            eval_every=config.eval_every,
+            checkpoint_every=config.checkpoint_every,
             out_dir=out,
-            resume=args.resume,
+            resume=resume,
         )
         histories[method.name], finals[method.name], bests[method.name] = history, theta, best
 
     fine_before = user_metrics(reference)
-    paper = limited(args, paper_scenario())
-    paper_before = paper_run(gains0, paper, objective.settings) if args.plots else None
+    paper = limited(config, paper_scenario())
+    paper_before = paper_run(params0, paper, objective.settings) if config.plots else None
     results, warnings = {}, []
     for name, final in finals.items():
         final_eval = heldout_eval(final)
@@ -306,17 +341,17 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
         theta = bests[name].theta if selection["fallback"] else final
         if selection["fallback"]:
             final_report = compare(names, before["per_scenario"], final_eval["per_scenario"])
-            selection["final_gains"] = to_gains(final).to_dict()
+            selection["final_gains"] = space.to_dict(space.to_params(final))
             selection["final_worse_metrics"] = worse_metrics(final_report)
-        gains = to_gains(theta)
+        params = space.to_params(theta)
         after = heldout_eval(theta)
         report = compare(names, before["per_scenario"], after["per_scenario"])
-        fine_after = user_metrics(costs_of(gains, heldout, objective, fine_settings))
+        fine_after = user_metrics(costs_of(params, heldout, objective, fine_settings))
         fine_report = compare(names, fine_before, fine_after)
         check = _dt_check(report["average"], fine_report["average"])
         worse = worse_metrics(fine_report)
         results[name] = {
-            "final_gains": gains.to_dict(),
+            "final_gains": space.to_dict(params),
             "selection": selection,
             "worse_metrics_dt4": worse,
             "train_loss_before": train_loss_before,
@@ -326,24 +361,26 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
             "heldout_loss_change": after["heldout_loss"] / before["heldout_loss"] - 1,
             "report": report,
             "report_dt4": fine_report,
-            "dt_check": {"dt": args.dt / 4, **check},
+            "dt_check": {"dt": config.dt / 4, **check},
             "rollouts": histories[name][-1]["rollouts"],
             "wall_time_s": histories[name][-1]["elapsed_s"],
             "skipped_updates": histories[name][-1]["skipped"],
         }
-        gains.save(out / ("gains.json" if name == _primary(finals) else f"gains_{name}.json"))
-        if args.plots:
+        space.save(
+            params, out / ("gains.json" if name == _primary(finals) else f"gains_{name}.json")
+        )
+        if config.plots:
             plot_paper_tracking(
                 out / f"paper_tracking_{name}.png",
                 paper_before,
-                paper_run(gains, paper, objective.settings),
+                paper_run(params, paper, objective.settings),
             )
             plot_metric_changes(out / f"metric_changes_{name}.png", fine_report, METRICS)
         print(
             f"[{name}] held-out loss {before['heldout_loss']:.4f} -> {after['heldout_loss']:.4f} "
             f"({100 * results[name]['heldout_loss_change']:+.1f} %)"
         )
-        print(_format_report(fine_report, f"[{name}] at dt/4 = {args.dt / 4:g} s"))
+        print(_format_report(fine_report, f"[{name}] at dt/4 = {config.dt / 4:g} s"))
         print(_format_scenarios(fine_report))
         worst = check["worst"]
         verdict = "WARNING: an integration artefact" if check["artefact"] else "ok"
@@ -361,28 +398,34 @@ def tune(args, out: Path, versions: dict, gains0: Gains) -> dict:
     result = {
         "worse_than_start": any(r["selection"]["fallback"] for r in results.values()),
         "warnings": warnings,
-        "initial_gains": gains0.to_dict(),
+        "controller": repr(controller),
+        "initial_gains": space.to_dict(params0),
         "objective": {
             "weights": objective.weights._asdict(),
             "floors": objective.floors._asdict(),
             "cost": objective.cost._asdict(),
         },
         "heldout_scenarios": names,
-        "fl_initial_gains": {m: mean_of_defined(v) for m, v in fl_before.items()},
+        "fl_baseline": {"gains": fl_gains, **{m: mean_of_defined(v) for m, v in fl_before.items()}},
         "methods": results,
         "comparison": comparison,
         "wall_time_s": time.perf_counter() - started,
-        "versions": {**versions, "jaxlib": jaxlib.__version__, "optax": optax.__version__},
+        "versions": {
+            "python": platform.python_version(),
+            "jax": jax.__version__,
+            "jaxlib": jaxlib.__version__,
+            "optax": optax.__version__,
+        },
         "x64": bool(jax.config.jax_enable_x64),
-        "seed": args.seed,
-        "torque_limit": args.torque_limit,
-        "rollouts": objective.settings._asdict(),  # dt, t_final and the rollout options
+        "seed": config.seed,
+        "torque_limit": config.torque_limit,
+        "rollouts": objective.settings.describe(),  # dt, t_final, controller, plant, saturation
         "heldout_seed": heldout_seed,
         "backend": jax.default_backend(),
     }
     write_json(out / "result.json", result)
     write_history(out / "history.csv", histories)
-    if args.plots:
+    if config.plots:
         plot_losses(out / "loss_curves.png", histories)
     return result
 

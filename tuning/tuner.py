@@ -18,6 +18,6 @@ class Method(NamedTuple):
     """A tuner as pure-ish callbacks; `state` must be picklable for checkpoints."""
 
     name: str
-    init: Callable[[Any], Any]  # theta0 (8,) -> state
+    init: Callable[[Any], Any]  # theta0 (the parameter space's size,) -> state
     step: Callable[[Any, Any], tuple[Any, StepInfo]]  # (state, scenarios) -> (state, info)
-    params: Callable[[Any], Any]  # state -> current theta (8,)
+    params: Callable[[Any], Any]  # state -> current theta

@@ -44,7 +44,8 @@ class DivergenceLimits(NamedTuple):
             (h of (14) is singular at ζ1 = 0); it applies to the paper's
             kinematic law only (`wmrjax.kinematic_law.KINEMATIC_LAWS`).
         wheel_speed_max: rad/s, bound on |φ̇_R|, |φ̇_L| (10³ rad/s is 50 m/s at the rim).
-        adaptive_max: bound on Γ̂ (m/s) and Ŷ (N·m).
+        adaptive_max: bound on every entry of the controller's state (the robust
+            controller's Γ̂, m/s, and Ŷ, N·m).
     """
 
     error_max: float = 20.0
@@ -60,7 +61,7 @@ class Margins(NamedTuple):
         error: m², error_max² - ‖e‖².
         zeta1: m, |ζ1| - zeta1_min (+inf for a law without a singular set).
         state: dimensionless, 1 - the largest of max(|φ̇_R|, |φ̇_L|)/wheel_speed_max
-            and max(|Γ̂|, |Ŷ|)/adaptive_max.
+            and the largest |entry| of the controller's state/adaptive_max.
     """
 
     error: Array
@@ -72,7 +73,7 @@ def health(
     signals: Signals,
     pose: Array,
     wheel_speed: Array,
-    adaptive,
+    controller_state,
     model: RobotParams,
     limits: DivergenceLimits,
     singular: bool = True,
@@ -86,13 +87,14 @@ def health(
     zeta, _ = target_in_body(signals.target, pose, heading(pose[2], signals.t))
     error = tracking_error(zeta, model)
     speed = jnp.max(jnp.abs(wheel_speed)) / limits.wheel_speed_max
-    gains = jnp.max(jnp.abs(jnp.stack(jax.tree.leaves(adaptive)))) / limits.adaptive_max
+    state = [jnp.max(jnp.abs(x)) for x in jax.tree.leaves(controller_state)]
+    gains = jnp.max(jnp.stack(state)) / limits.adaptive_max if state else jnp.zeros_like(speed)
     m = Margins(
         error=limits.error_max**2 - jnp.sum(error**2),
         zeta1=jnp.abs(zeta[0]) - limits.zeta1_min if singular else jnp.full_like(zeta[0], jnp.inf),
         state=1.0 - jnp.maximum(speed, gains),
     )
-    leaves = [pose, wheel_speed, *jax.tree.leaves(adaptive)]
+    leaves = [pose, wheel_speed, *jax.tree.leaves(controller_state)]
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
     codes = [Reason.NONFINITE, Reason.ERROR_BOUND, Reason.SINGULAR, Reason.STATE_BOUND]
     reason = jnp.select(

@@ -5,51 +5,61 @@ torque with the nominal model, τ = M̂(v̇_c - K s) + B̂(v) v. No slip
 measurements, so the same information as the robust controller.
 """
 
+import dataclasses
+
 import jax.numpy as jnp
 from jax import Array
 
-from wmrjax.control import AdaptiveGains, ControlOutput
+from wmrjax.control import ControlOutput
 from wmrjax.gains import Gains
 from wmrjax.kinematic_law import velocity_command_and_rate
+from wmrjax.paper_controller import PaperController
 from wmrjax.plant import heading
 from wmrjax.robot import RobotParams, coriolis_force, mass_apply, mass_matrix
 from wmrjax.signals import TargetState
 
 
-def control(
-    target: TargetState,
-    pose: Array,
-    wheel_speed: Array,
-    adaptive: AdaptiveGains,
-    gains: Gains,
-    model: RobotParams,
-    kinematic_law: str = "paper",
-) -> ControlOutput:
-    """Computed torque on the robust controller's outer law without χ̂; K in 1/s here.
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class FeedbackLinearization(PaperController):
+    """Computed torque on the robust controller's outer law without χ̂; no state.
 
-    kinematic_law: where the outer law takes h, as in `wmrjax.robust.control`.
+    Its parameters are `wmrjax.Gains`, of which it uses Λ and K (K in 1/s here),
+    so that it runs with the robust controller's gains, as the paper compares them.
+
+    Fields:
+        kinematic_law: where the outer law takes h (`PaperController`).
     """
-    zero = jnp.zeros_like(adaptive.gamma_hat)
-    pose_heading = heading(pose[2], gains.kappa)
-    v_c, v_c_dot, e = velocity_command_and_rate(
-        target,
-        pose,
-        wheel_speed,
-        zero,
-        zero,
-        gains,
-        model,
-        pose_heading,
-        kinematic_law=kinematic_law,
-    )
-    s = wheel_speed - v_c
-    torque = mass_apply(model, v_c_dot - gains.k * s) + coriolis_force(
-        model, wheel_speed, wheel_speed
-    )
-    return ControlOutput(torque, AdaptiveGains(zero, zero), e, s)
 
+    def __call__(
+        self,
+        target: TargetState,
+        pose: Array,
+        wheel_speed: Array,
+        state: tuple,
+        params: Gains,
+        model: RobotParams,
+    ) -> ControlOutput:
+        """τ = M̂(v̇_c - K s) + B̂(v) v on the outer law without χ̂."""
+        zero = jnp.zeros_like(params.kappa)
+        pose_heading = heading(pose[2], params.kappa)
+        v_c, v_c_dot, e = velocity_command_and_rate(
+            target,
+            pose,
+            wheel_speed,
+            zero,
+            zero,
+            params,
+            model,
+            pose_heading,
+            kinematic_law=self.kinematic_law,
+        )
+        s = wheel_speed - v_c
+        torque = mass_apply(model, v_c_dot - params.k * s) + coriolis_force(
+            model, wheel_speed, wheel_speed
+        )
+        return ControlOutput(torque, (), e, s)
 
-def inner_gain(gains: Gains, adaptive: AdaptiveGains, model: RobotParams) -> Array:
-    """∂τ/∂s of `control` at s = 0, (2, 2) N·m·s/rad: M̂ diag(K) (`wmrjax.stiffness`)."""
-    del adaptive  # FL has no adaptive gains
-    return mass_matrix(model) * gains.k[None, :]
+    def inner_gain(self, params: Gains, state: tuple, model: RobotParams) -> Array:
+        """∂τ/∂s at s = 0, (2, 2) N·m·s/rad: M̂ diag(K) (`wmrjax.stiffness`)."""
+        del state  # FL has no state
+        return mass_matrix(model) * params.k[None, :]

@@ -8,6 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from wmrjax.space import ParamSpace, Positive, load_json
+
 SHAPES = {"lam": (2,), "k": (2,), "h": (), "psi": (), "varsigma": (), "kappa": ()}
 
 
@@ -94,11 +96,23 @@ class Gains(NamedTuple):
         A file that is not JSON, or holds the wrong keys or shapes, raises
         ValueError naming the file; a missing file raises FileNotFoundError.
         """
-        with open(path) as f:
-            text = f.read()
-        try:
-            return cls.from_dict(json.loads(text))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path} is not valid JSON: {exc}") from None
-        except (ValueError, TypeError, AttributeError) as exc:
-            raise ValueError(f"{path}: {exc}") from None
+        return load_json(path, cls.from_dict)
+
+
+# the box the tuner searches, in natural units: where 1 ms RK4 and the divergence limits make sense
+BOUNDS = Gains(
+    lam=Positive(0.1, 20.0),  # 1/s
+    k=Positive(0.05, 50.0),  # N·m·s/rad
+    h=Positive(0.01, 100.0),  # 1/s
+    psi=Positive(0.01, 200.0),  # N·m·s/rad per s
+    varsigma=Positive(0.005, 1.0),  # m
+    kappa=Positive(0.05, 20.0),  # rad/s
+)
+
+
+def gain_space(default: Gains | None = None) -> ParamSpace:
+    """The space of `Gains`: every entry positive, searched as its log, within `BOUNDS`.
+
+    default: the default gains (`Gains.paper()` if None).
+    """
+    return ParamSpace(Gains.paper() if default is None else default, BOUNDS)

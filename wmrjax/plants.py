@@ -1,14 +1,51 @@
-"""The plants by name, and the vector field of a scenario's true robot at one instant."""
+"""Plants as objects: the printed dynamics and the Lagrangian one, and the vector field
+of a scenario's true robot at one instant.
+
+A plant is an instance of a subclass of `Plant` (a frozen dataclass, hashable for
+`jax.jit`), called as plant(signals, pose, wheel_speed, torque, robot) ->
+(pose_dot (3,), wheel_accel (2,) rad/s²) for the true robot `robot` under the
+slips and disturbance of `signals` (one instant), torque (2,) N·m as applied.
+"""
+
+import abc
+import dataclasses
 
 from jax import Array
 
-from wmrjax import lagrangian
-from wmrjax.plant import plant_rates
+from wmrjax import lagrangian, plant
+from wmrjax.robot import RobotParams
 from wmrjax.scenario import Scenario
-from wmrjax.signals import signals_at
+from wmrjax.signals import Signals, signals_at
+from wmrjax.validation import check_option
 
-# name -> plant_rates(signals, pose, wheel_speed, torque, robot) -> (pose_dot, wheel_accel)
-PLANTS = {"paper": plant_rates, "lagrangian": lagrangian.plant_rates}
+
+class Plant(abc.ABC):
+    """Base class of plants; subclass it as a `@dataclass(frozen=True)`."""
+
+    @abc.abstractmethod
+    def __call__(
+        self, signals: Signals, pose: Array, wheel_speed: Array, torque: Array, robot: RobotParams
+    ) -> tuple[Array, Array]:
+        """(pose_dot (3,), wheel_accel (2,) rad/s²); see the module docstring."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PaperPlant(Plant):
+    """The paper's kinematics (5) and dynamics (12) (`wmrjax.plant.plant_rates`)."""
+
+    def __call__(self, signals, pose, wheel_speed, torque, robot):
+        return plant.plant_rates(signals, pose, wheel_speed, torque, robot)
+
+
+@dataclasses.dataclass(frozen=True)
+class LagrangianPlant(Plant):
+    """Dynamics derived from the kinetic energy (`wmrjax.lagrangian.plant_rates`)."""
+
+    def __call__(self, signals, pose, wheel_speed, torque, robot):
+        return lagrangian.plant_rates(signals, pose, wheel_speed, torque, robot)
+
+
+PLANTS = {"paper": PaperPlant(), "lagrangian": LagrangianPlant()}  # the registry the CLI reads
 
 
 def plant_derivative(
@@ -17,14 +54,14 @@ def plant_derivative(
     wheel_speed: Array,
     torque: Array,
     scenario: Scenario,
-    plant: str = "paper",
+    plant: str | Plant = "paper",
 ) -> tuple[Array, Array]:
     """(pose_dot (3,), wheel_accel (2,)) of the true robot `scenario.robot` at time t (s).
 
-    torque: (2,) N·m, applied as given (no saturation); plant: "paper" (the
-    printed (12), `wmrjax.plant`) or "lagrangian" (`wmrjax.lagrangian`).
+    torque: (2,) N·m, applied as given (no saturation); plant: a `Plant`, or its
+    name in `PLANTS`: "paper" (the printed (12)) or "lagrangian".
     """
-    if plant not in PLANTS:
-        raise ValueError(f"plant must be one of {sorted(PLANTS)}, got {plant!r}")
-    rates = PLANTS[plant]
-    return rates(signals_at(scenario, t), pose, wheel_speed, torque, scenario.robot)
+    if isinstance(plant, str):
+        check_option("plant", plant, PLANTS)
+        plant = PLANTS[plant]
+    return plant(signals_at(scenario, t), pose, wheel_speed, torque, scenario.robot)

@@ -1,7 +1,12 @@
 """Closed-loop rollouts: RK4 steps over plant + controller, scanned in blocks.
 
-`simulate` records a `Trajectory`; `tracking_cost` accumulates the integrated
-costs in the scan carry and stores nothing per step. The steps are scanned in
+`rollout(controller, params, scenario, plant=..., saturation=..., save=...)` is
+the one rollout: with `SaveAt(steps=True)` it records a `Trajectory`; by default
+it accumulates the integrated `Costs` in the scan carry and stores nothing per
+step. `rollout_batch` vmaps it over scenarios, split over all devices. The
+controller, plant and saturation are objects (`wmrjax.Controller`,
+`wmrjax.Plant`, `wmrjax.Saturation`); `simulate`, `tracking_cost` and their
+`_batch` forms are one-line conveniences that take them by name. The steps are scanned in
 blocks of `BLOCK_STEPS`: a block first evaluates the time-only signals of all
 its RK4 nodes at once (`wmrjax.signals`, vectorised, outside the recursion over
 the state), then scans its steps. Blocks are checkpointed: reverse mode keeps
@@ -20,47 +25,39 @@ The plant gets the controller's torque saturated to the true robot's
 torque, and a `Trajectory` records both.
 """
 
+import dataclasses
 import functools
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
-from wmrjax import feedback_linearization, robust
-from wmrjax.control import AdaptiveGains, ControlOutput
+from wmrjax.control import Controller, ControlOutput
 from wmrjax.costs import CostConfig, Costs, Totals, barrier_rate, integrated_costs
 from wmrjax.devices import over_devices
 from wmrjax.divergence import DivergenceLimits, Margins, crossing_fraction, health
 from wmrjax.fusion import materialize
-from wmrjax.gains import Gains
 from wmrjax.integrators import rk4
-from wmrjax.kinematic_law import KINEMATIC_LAWS
-from wmrjax.layers import LAYERS
-from wmrjax.plants import PLANTS
+from wmrjax.plants import PaperPlant, Plant
+from wmrjax.registry import by_name
 from wmrjax.robot import RobotParams
-from wmrjax.saturation import SATURATIONS
+from wmrjax.saturation import HardSaturation, Saturation
 from wmrjax.scenario import Scenario
 from wmrjax.signals import Signals, rk4_node_signals, signals_at
 from wmrjax.stiffness import step_stiffness
-from wmrjax.validation import check_call
+from wmrjax.validation import check_call, check_component
 
 BLOCK_STEPS = 100  # steps whose time-only signals are evaluated together (and recomputed together)
-CONTROLLERS = {"robust": robust.control, "fl": feedback_linearization.control}
-INNER_GAINS = {"robust": robust.inner_gain, "fl": feedback_linearization.inner_gain}
 
 
-def control_law(controller: str, layers: str, adaptation: str, kinematic_law: str):
-    """The controller function of a name, with its outer law, and the robust terms'
-    layers and adaptive laws (FL has no robust term: neither of those enters it)."""
-    if controller == "robust":
-        return functools.partial(
-            robust.control,
-            layers=LAYERS[layers],
-            adaptation=adaptation,
-            kinematic_law=kinematic_law,
-        )
-    return functools.partial(CONTROLLERS[controller], kinematic_law=kinematic_law)
+@dataclasses.dataclass(frozen=True)
+class SaveAt:
+    """What `rollout` returns. steps: a `Trajectory` of every step; False (the
+    default): only the integrated `Costs`, nothing stored per step."""
+
+    steps: bool = False
 
 
 class Trajectory(NamedTuple):
@@ -81,8 +78,9 @@ class Trajectory(NamedTuple):
         torque: (N, 2) N·m, (τ_R, τ_L) applied to the wheels: the command
             saturated to `scenario.robot.torque_limit`.
         commanded_torque: (N, 2) N·m, what the controller asked for.
-        gamma_hat: (N,) m/s, Γ̂.
-        y_hat: (N,) N·m, Ŷ.
+        controller_state: the controller's state, its pytree with a leading (N,)
+            axis on every leaf (the robust controller's: `AdaptiveGains`, Γ̂ m/s
+            and Ŷ N·m; FL's: ()).
         slip: (N, 3) m/s, (γ̇_R, γ̇_L, η̇), the true slips (unknown to the controller).
         disturbance: (N, 2) N·m, τ_d.
         diverged: () bool.
@@ -100,8 +98,7 @@ class Trajectory(NamedTuple):
     wheel_speed: Array
     torque: Array
     commanded_torque: Array
-    gamma_hat: Array
-    y_hat: Array
+    controller_state: Any
     slip: Array
     disturbance: Array
     diverged: Array
@@ -115,7 +112,7 @@ class LoopState(NamedTuple):
     Fields:
         pose: (3,) (x_M m, y_M m, θ rad).
         wheel_speed: (2,) rad/s.
-        adaptive: `AdaptiveGains`, the controller's state.
+        control_state: the controller's state (`Controller.init_state`).
         cost_error: m²·s, running ∫‖e‖²dt from `CostConfig.error_start`.
         cost_transient: m²·s, running ∫‖e‖²dt before it.
         cost_torque: (N·m)²·s, running ∫‖τ‖²dt of the applied torque.
@@ -123,7 +120,7 @@ class LoopState(NamedTuple):
 
     pose: Array
     wheel_speed: Array
-    adaptive: AdaptiveGains
+    control_state: Any
     cost_error: Array
     cost_transient: Array
     cost_torque: Array
@@ -162,24 +159,40 @@ class Evaluation(NamedTuple):
     applied_torque: Array
 
 
-def closed_loop(controller, plant, saturate):
+def _check_output(controller: Controller, out: ControlOutput, state) -> None:
+    """At trace time: a controller's output has the shapes the rollout integrates."""
+    shapes = {name: np.shape(getattr(out, name)) for name in ("torque", "error", "s")}
+    bad = {name: shape for name, shape in shapes.items() if shape != (2,)}
+    if bad:
+        raise ValueError(f"{controller!r} returned {bad}; torque, error and s must be (2,)")
+    rate_shapes = jax.tree.map(np.shape, out.state_rate)
+    if rate_shapes != jax.tree.map(np.shape, state):
+        raise ValueError(
+            f"{controller!r}: its state_rate {rate_shapes} must have the structure and "
+            f"shapes of its state (init_state) {jax.tree.map(np.shape, state)}"
+        )
+
+
+def closed_loop(controller: Controller, plant: Plant, saturate: Saturation):
     """Plant + controller + cost integrands as one vector field f(u, y, args) -> (ẏ, aux).
 
-    controller: a `wmrjax.control` function; plant: like `wmrjax.plant.plant_rates`;
-    saturate: a `wmrjax.saturation` function; u: the `Signals` at the evaluation
-    time; y: `LoopState`; args: (gains, scenario, cost); aux: the `Evaluation` at (u, y).
+    u: the `Signals` at the evaluation time; y: `LoopState`; args: (params,
+    scenario, cost); aux: the `Evaluation` at (u, y).
     """
 
     def vector_field(u: Signals, y: LoopState, args) -> tuple[LoopState, Evaluation]:
-        gains, scenario, cost = args
-        out = controller(u.target, y.pose, y.wheel_speed, y.adaptive, gains, scenario.estimate)
+        params, scenario, cost = args
+        out = controller(
+            u.target, y.pose, y.wheel_speed, y.control_state, params, scenario.estimate
+        )
+        _check_output(controller, out, y.control_state)
         applied = saturate(out.torque, scenario.robot.torque_limit)
         pose_dot, accel = plant(u, y.pose, y.wheel_speed, applied, scenario.robot)
         error_sq, counted = jnp.sum(out.error**2), u.t >= cost.error_start
         rates = LoopState(
             pose_dot,
             accel,
-            out.adaptive_rate,
+            out.state_rate,
             jnp.where(counted, error_sq, 0.0),
             jnp.where(counted, 0.0, error_sq),
             jnp.sum(applied**2),
@@ -201,47 +214,26 @@ def _sample(u: Signals, y: LoopState, evaluation: Evaluation, model: RobotParams
         wheel_speed=y.wheel_speed,
         torque=evaluation.applied_torque,
         commanded_torque=out.torque,
-        gamma_hat=y.adaptive.gamma_hat,
-        y_hat=y.adaptive.y_hat,
+        controller_state=y.control_state,
         slip=u.slip_vel,
         disturbance=u.disturbance,
     )
 
 
-def _rollout(
-    gains,
-    scenario,
-    cost,
-    limits,
-    *,
-    controller,
-    layers,
-    adaptation,
-    kinematic_law,
-    plant,
-    saturation,
-    dt,
-    n_steps,
-    record,
-):
+def _rollout(params, scenario, cost, limits, *, controller, plant, saturation, dt, n_steps, record):
     dtype = scenario.pose0.dtype
-    vector_field = closed_loop(
-        control_law(controller, layers, adaptation, kinematic_law),
-        PLANTS[plant],
-        SATURATIONS[saturation],
-    )
+    vector_field = closed_loop(controller, plant, saturation)
     step = rk4(vector_field, dt)
-    args = (gains, scenario, cost)
+    args = (params, scenario, cost)
     model = scenario.estimate
     zero = jnp.zeros((), dtype)
-    y0 = LoopState(
-        scenario.pose0, jnp.zeros(2, dtype), AdaptiveGains.zeros(dtype), zero, zero, zero
-    )
+    state0 = controller.init_state(params, model)
+    y0 = LoopState(scenario.pose0, jnp.zeros(2, dtype), state0, zero, zero, zero)
 
-    singular = kinematic_law == "paper"  # only h(ζ) has a singular set, and a barrier
+    singular = controller.singular  # a law with a singular set has a limit and a barrier on it
 
     def check(u, y):
-        return health(u, y.pose, y.wheel_speed, y.adaptive, model, limits, singular)
+        return health(u, y.pose, y.wheel_speed, y.control_state, model, limits, singular)
 
     def barrier(margins: Margins):  # 0 without a singular set, and no inf in its gradient
         return barrier_rate(margins.zeta1, cost) if singular else jnp.zeros((), dtype)
@@ -311,6 +303,7 @@ def _rollout(
 
     t_final = n_steps * dt
     if not record:
+        gain = controller.inner_gain(params, final.y.control_state, model)
         totals = Totals(
             error=final.y.cost_error,
             transient_error=final.y.cost_transient,
@@ -318,9 +311,7 @@ def _rollout(
             barrier=final.barrier,
             peak_torque=final.peak_torque,
             max_error_sq_settled=final.max_error_sq_settled,
-            stiffness=step_stiffness(
-                INNER_GAINS[controller](gains, final.y.adaptive, model), scenario.robot, dt
-            ),
+            stiffness=zero if gain is None else step_stiffness(gain, scenario.robot, dt),
         )
         return integrated_costs(totals, cost, t_final, final.t_diverged, final.status)
     diverged = final.status != 0
@@ -340,177 +331,109 @@ def _rollout(
     )
 
 
-_STATIC = (
-    "controller",
-    "layers",
-    "adaptation",
-    "kinematic_law",
-    "plant",
-    "saturation",
-    "dt",
-    "n_steps",
-    "record",
+_rollout_jit = jax.jit(
+    _rollout, static_argnames=("controller", "plant", "saturation", "dt", "n_steps", "record")
 )
-_rollout_jit = jax.jit(_rollout, static_argnames=_STATIC)
-# the static options of every rollout function and the names each one accepts
-CHOICES = {
-    "controller": CONTROLLERS,
-    "layers": LAYERS,
-    "adaptation": robust.ADAPTATIONS,
-    "kinematic_law": KINEMATIC_LAWS,
-    "plant": PLANTS,
-    "saturation": SATURATIONS,
-}
 
 
-def simulate(
-    gains: Gains,
+def _check_components(controller, plant, saturation, save) -> None:
+    check_component("controller", controller, Controller)
+    check_component("plant", plant, Plant)
+    check_component("saturation", saturation, Saturation)
+    if not isinstance(save, SaveAt):
+        raise ValueError(f"save must be a wmrjax.SaveAt, got {save!r}")
+
+
+def rollout(
+    controller: Controller,
+    params,
     scenario: Scenario,
     *,
-    controller: str = "robust",
-    layers: str = "smooth",
-    adaptation: str = "paper",
-    kinematic_law: str = "paper",
-    plant: str = "paper",
-    saturation: str = "hard",
+    plant: Plant = PaperPlant(),
+    saturation: Saturation = HardSaturation(),
     dt: float = 1e-3,
     t_final: float = 20.0,
-    limits: DivergenceLimits = DivergenceLimits(),
-) -> Trajectory:
-    """Roll out one scenario with fixed-step RK4 and record every step.
-
-    gains: `Gains`; scenario: one `Scenario` (vmap over a batch at the top, or use
-    `simulate_batch`); controller: "robust" (the paper's) or "fl" (baseline);
-    layers: the robust terms' boundary layers, "smooth" (differentiable, the
-    default) or "paper" (the printed piecewise (29), (36); stiff inside the
-    layer, so use a converged dt): see `wmrjax.layers`;
-    adaptation: the robust controller's adaptive laws, "paper", "conditional"
-    (anti-windup under torque limits) or "bounded" (conditional, with the outer
-    loop's feedback bounded to a braking speed of the model): `wmrjax.robust`;
-    kinematic_law: where the outer law (15) takes h, "paper" (h(ζ), singular on
-    the axle line) or "point" (h(ζ_d): the velocity of P, never singular, so
-    `limits.zeta1_min` does not apply): `wmrjax.kinematic_law`;
-    plant: "paper" (the printed dynamics (12), `wmrjax.plant`) or "lagrangian"
-    (derived from the kinetic energy, `wmrjax.lagrangian`);
-    saturation: how `RobotParams.torque_limit` clips the torque, "hard" or
-    "smooth" (`wmrjax.saturation`; no effect without a limit);
-    dt, t_final: step and horizon in s (the horizon is rounded to whole steps);
-    limits: what counts as divergence.
-    Works under jit (everything but gains, scenario and limits static), vmap
-    and grad. Concrete bad inputs raise ValueError naming the field.
-    """
-    options = dict(
-        controller=controller,
-        layers=layers,
-        adaptation=adaptation,
-        kinematic_law=kinematic_law,
-        plant=plant,
-        saturation=saturation,
-    )
-    n_steps = check_call(gains, scenario, dt, t_final, CHOICES, limits=limits, **options)
-    return _rollout_jit(
-        gains, scenario, CostConfig(), limits, dt=float(dt), n_steps=n_steps, record=True, **options
-    )
-
-
-def tracking_cost(
-    gains: Gains,
-    scenario: Scenario,
     cost: CostConfig = CostConfig(),
-    *,
-    controller: str = "robust",
-    layers: str = "smooth",
-    adaptation: str = "paper",
-    kinematic_law: str = "paper",
-    plant: str = "paper",
-    saturation: str = "hard",
-    dt: float = 1e-3,
-    t_final: float = 20.0,
     limits: DivergenceLimits = DivergenceLimits(),
-) -> Costs:
-    """Integrated `Costs` of one rollout, without storing the trajectory.
+    save: SaveAt = SaveAt(),
+) -> Costs | Trajectory:
+    """Roll out one scenario with fixed-step RK4: its integrated `Costs`, or its `Trajectory`.
 
-    The arguments are those of `simulate`, plus `cost` (`CostConfig`). The
-    integrals are RK4 quadratures (the integrands are states of the ODE).
-    Differentiate `Costs.loss` (or any field) with jax.grad / jax.jacfwd.
+    controller: a `wmrjax.Controller` (e.g. `wmrjax.Robust()`); params: its
+    parameters (a pytree shaped like `controller.default_params()`); scenario:
+    one `Scenario` (`rollout_batch` for a batch); plant: a `wmrjax.Plant`
+    (`PaperPlant()`, the printed (12), or `LagrangianPlant()`); saturation: how
+    `RobotParams.torque_limit` clips the torque (`HardSaturation()` or
+    `SmoothSaturation()`; no effect without a limit); dt, t_final: step and
+    horizon in s (the horizon is rounded to whole steps); cost: `CostConfig`;
+    limits: what counts as divergence; save: `SaveAt(steps=True)` for the
+    `Trajectory`, else the `Costs` (RK4 quadratures; differentiate `Costs.loss`
+    or any field with jax.grad / jax.jacfwd).
+    Works under jit (everything but params, scenario, cost and limits static),
+    vmap and grad. Concrete bad inputs raise ValueError naming the field.
     """
-    options = dict(
-        controller=controller,
-        layers=layers,
-        adaptation=adaptation,
-        kinematic_law=kinematic_law,
-        plant=plant,
-        saturation=saturation,
-    )
-    n_steps = check_call(gains, scenario, dt, t_final, CHOICES, limits=limits, cost=cost, **options)
+    _check_components(controller, plant, saturation, save)
+    n_steps = check_call(controller, params, scenario, dt, t_final, limits=limits, cost=cost)
     return _rollout_jit(
-        gains, scenario, cost, limits, dt=float(dt), n_steps=n_steps, record=False, **options
-    )
-
-
-def simulate_batch(
-    gains: Gains,
-    scenarios: Scenario,
-    *,
-    controller: str = "robust",
-    layers: str = "smooth",
-    adaptation: str = "paper",
-    kinematic_law: str = "paper",
-    plant: str = "paper",
-    saturation: str = "hard",
-    dt: float = 1e-3,
-    t_final: float = 20.0,
-    limits: DivergenceLimits = DivergenceLimits(),
-) -> Trajectory:
-    """`simulate` vmapped over a batch of scenarios (a leading axis on every leaf).
-
-    The batch is split over all devices (`wmrjax.devices.over_devices`).
-    """
-    options = dict(
+        params,
+        scenario,
+        cost,
+        limits,
         controller=controller,
-        layers=layers,
-        adaptation=adaptation,
-        kinematic_law=kinematic_law,
         plant=plant,
         saturation=saturation,
+        dt=float(dt),
+        n_steps=n_steps,
+        record=save.steps,
     )
-    check_call(gains, scenarios, dt, t_final, CHOICES, limits=limits, batch_ndim=1, **options)
-    fn = functools.partial(simulate, dt=dt, t_final=t_final, limits=limits, **options)
-    return over_devices(lambda batch: jax.vmap(fn, in_axes=(None, 0))(gains, batch), scenarios)
+
+
+def rollout_batch(controller: Controller, params, scenarios: Scenario, **options):
+    """`rollout` vmapped over a batch of scenarios (a leading axis on every leaf).
+
+    options: those of `rollout`. The batch is split over all devices
+    (`wmrjax.devices.over_devices`); a diverged scenario is only a flag. This is
+    the entry point the tuner uses too.
+    """
+    plant, saturation = (
+        options.get("plant", PaperPlant()),
+        options.get("saturation", HardSaturation()),
+    )
+    _check_components(controller, plant, saturation, options.get("save", SaveAt()))
+    check_call(
+        controller,
+        params,
+        scenarios,
+        options.get("dt", 1e-3),
+        options.get("t_final", 20.0),
+        limits=options.get("limits", DivergenceLimits()),
+        cost=options.get("cost", CostConfig()),
+        batch_ndim=1,
+    )
+    one = functools.partial(rollout, controller, **options)
+    return over_devices(lambda batch: jax.vmap(one, in_axes=(None, 0))(params, batch), scenarios)
+
+
+def simulate(gains, scenario: Scenario, **options) -> Trajectory:
+    """`rollout` recording every step, with the controller, plant and saturation by name
+    (`wmrjax.registry.by_name`: controller="robust", layers="smooth", ..., plant="paper")."""
+    return rollout(params=gains, scenario=scenario, save=SaveAt(steps=True), **by_name(options))
+
+
+def tracking_cost(gains, scenario: Scenario, cost: CostConfig = CostConfig(), **options) -> Costs:
+    """`rollout`'s integrated `Costs`, with the options by name as in `simulate`."""
+    return rollout(params=gains, scenario=scenario, cost=cost, **by_name(options))
+
+
+def simulate_batch(gains, scenarios: Scenario, **options) -> Trajectory:
+    """`simulate` over a batch of scenarios: `rollout_batch` with the options by name."""
+    return rollout_batch(
+        params=gains, scenarios=scenarios, save=SaveAt(steps=True), **by_name(options)
+    )
 
 
 def tracking_cost_batch(
-    gains: Gains,
-    scenarios: Scenario,
-    cost: CostConfig = CostConfig(),
-    *,
-    controller: str = "robust",
-    layers: str = "smooth",
-    adaptation: str = "paper",
-    kinematic_law: str = "paper",
-    plant: str = "paper",
-    saturation: str = "hard",
-    dt: float = 1e-3,
-    t_final: float = 20.0,
-    limits: DivergenceLimits = DivergenceLimits(),
+    gains, scenarios: Scenario, cost: CostConfig = CostConfig(), **options
 ) -> Costs:
-    """`tracking_cost` vmapped over a batch of scenarios; a diverged one is only a flag.
-
-    The batch is split over all devices (`wmrjax.devices.over_devices`); this is
-    the entry point the tuner uses too.
-    """
-    options = dict(
-        controller=controller,
-        layers=layers,
-        adaptation=adaptation,
-        kinematic_law=kinematic_law,
-        plant=plant,
-        saturation=saturation,
-    )
-    check_call(
-        gains, scenarios, dt, t_final, CHOICES, limits=limits, cost=cost, batch_ndim=1, **options
-    )
-    fn = functools.partial(tracking_cost, dt=dt, t_final=t_final, limits=limits, **options)
-    return over_devices(
-        lambda batch: jax.vmap(fn, in_axes=(None, 0, None))(gains, batch, cost), scenarios
-    )
+    """`tracking_cost` over a batch of scenarios: `rollout_batch` with the options by name."""
+    return rollout_batch(params=gains, scenarios=scenarios, cost=cost, **by_name(options))

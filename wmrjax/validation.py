@@ -170,27 +170,43 @@ def check_limits(limits) -> None:
             raise ValueError(f"limits.{name} must be > 0 (inf: no bound), got {value}")
 
 
+def check_option(name: str, value, choices) -> None:
+    """A named option must be one of `choices` (a dict's keys or a sequence)."""
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{name} must be one of {sorted(choices)}, got {value!r}")
+
+
+def check_component(name: str, value, base: type) -> None:
+    """A controller, plant or saturation must be an instance of its base class and
+    hashable (a frozen dataclass): `jax.jit` compiles one rollout per value."""
+    if not isinstance(value, base):
+        raise ValueError(
+            f"{name} must be a wmrjax.{base.__name__} instance (or, in simulate and "
+            f"tracking_cost, a registered name), got {value!r}"
+        )
+    try:
+        hash(value)
+    except TypeError:
+        raise ValueError(
+            f"{name} {value!r} is not hashable: define its class with "
+            "@dataclasses.dataclass(frozen=True) and give it hashable fields"
+        ) from None
+
+
 def check_call(
-    gains,
+    controller,
+    params,
     scenario,
     dt,
     t_final,
-    choices: dict,
     *,
     limits,
     cost=None,
     batch_ndim=0,
-    **options,
 ) -> int:
-    """All checks of a rollout call; returns the number of steps.
-
-    choices: for each static option (controller, layers, ...), the names it
-    accepts; options: the values given.
-    """
-    for name, value in options.items():
-        if value not in choices[name]:
-            raise ValueError(f"{name} must be one of {sorted(choices[name])}, got {value!r}")
-    check_gains(gains)
+    """All checks of a rollout call but the plant's and saturation's; returns the
+    number of steps."""
+    controller.check_params(params)
     check_limits(limits)
     check_scenario(scenario, batch_ndim)
     n_steps = check_timing(dt, t_final)

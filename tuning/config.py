@@ -1,0 +1,273 @@
+"""One typed, versioned configuration of a tuning run: every setting and its default, once.
+
+`TuneConfig` is what `tuning.run.tune` takes; `tuning.optimize` builds its
+command line from the fields (`option` metadata: help text, flag, choices), and
+reads and writes config.json with `from_dict` / `to_dict`. A setting whose
+default is None and that a torque limit changes takes it from a named preset
+(`PRESETS`, chosen by `torque_limit`; `with_presets`).
+"""
+
+import dataclasses
+import types
+import typing
+
+from tuning.objective import STIFFNESS_UNDER_LIMIT, Weights
+from wmrjax.kinematic_law import KINEMATIC_LAWS
+from wmrjax.plants import PLANTS
+from wmrjax.robust import ADAPTATIONS
+from wmrjax.saturation import SATURATIONS
+
+VERSION = 2  # of config.json; 1: the files from before it had one
+METHODS = ("gradient", "cmaes", "both")
+
+# the values of the settings left None, without and with a torque limit
+PRESETS = {
+    "unlimited": {"adaptation": "paper", "kinematic_law": "paper", "weight_stiffness": 0.3},
+    "torque_limited": {
+        "adaptation": "bounded",
+        "kinematic_law": "point",
+        "weight_stiffness": STIFFNESS_UNDER_LIMIT,
+    },
+}
+LIMIT_DEPENDENT = {
+    name: (PRESETS["unlimited"][name], PRESETS["torque_limited"][name])
+    for name in PRESETS["unlimited"]
+}
+assert PRESETS["unlimited"]["weight_stiffness"] == Weights().stiffness
+
+
+def option(
+    default, help: str, *, flag=None, choices=None, default_text=None, metavar=None, cli=True
+):
+    """A field of `TuneConfig` with what its command-line option needs.
+
+    flag: the option's spelling if not --the-name; default_text: how --help states
+    the default (else the value); metavar: the value's name in --help; cli: False
+    for a setting of the config file only.
+    """
+    meta = dict(
+        help=help, flag=flag, choices=choices, default_text=default_text, metavar=metavar, cli=cli
+    )
+    return dataclasses.field(default=default, metadata=meta)
+
+
+WEIGHT_HELP = {  # tuning.objective.Weights: each term is 1 for the initial gains
+    "transient": "weight of ∫‖e‖²dt before --error-start, the approach",
+    "tracking": "weight of ∫‖e‖²dt after --error-start, tracking under slip",
+    "settled": "weight of max ‖e‖ after --settle",
+    "rms_torque": "weight of RMS torque",
+    "peak_torque": "weight of peak torque",
+    "divergence": "weight of (|ζ1| barrier + horizon lost to divergence) / t_final",
+    "worst": "share of the batch objective given to the mean of the worst scenarios",
+    "worst_fraction": "fraction of the batch that counts as the worst",
+    "no_worse": "weight of the penalty on each metric's batch mean term above 0.99, i.e. "
+    "less than 1 %% better than the initial gains' (a soft constraint)",
+    "stiffness": "weight of the inner loop's stiffness for the RK4 step, from 0 at "
+    "dt × rate = 2.4 to 1 at RK4's limit 2.785 (past it the torque chatters)",
+}
+
+
+def _weight(name: str):
+    limited = name in LIMIT_DEPENDENT
+    return option(None if limited else getattr(Weights(), name), WEIGHT_HELP[name])
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneConfig:
+    """Every setting of a tuning run (config.json); see `python -m tuning.optimize --help`."""
+
+    controller: str = option(
+        "robust",
+        "the controller tuned: a name in wmrjax.registry.CONTROLLERS, or a wmrjax.Controller "
+        "subclass in your own file or module, e.g. my_law.py:PDFeedforward "
+        "(docs/extending.md); it starts from its default_params() unless --init-gains",
+        metavar="NAME|FILE.py:CLASS",
+    )
+    method: str = option(
+        "gradient", "tuner: optax gradient descent, CMA-ES, or both compared", choices=METHODS
+    )
+    iterations: int = option(40, "gradient steps")
+    batch_size: int = option(8, "training scenarios per step")
+    pool_size: int = option(
+        64, "training scenarios drawn once, batches taken from them (their references once)"
+    )
+    heldout_size: int = option(16, "held-out scenarios, evaluated with the named ones")
+    seed: int = option(0, "seed of the training batches and of CMA-ES")
+    heldout_seed: int | None = option(None, "held-out seed", default_text="seed + 1000")
+    learning_rate: float = option(0.1, "Adam learning rate on log-gains", flag="--lr")
+    lr_final: float = option(
+        0.1,
+        "where the learning rate falls to, as a fraction of --lr, along a cosine over "
+        "--iterations; 1: constant",
+    )
+    clip_norm: float = option(1.0, "gradient global-norm clip")
+    average_fraction: float = option(
+        0.75,
+        "the gradient tuner returns the mean of the log-gains over this last fraction of its "
+        "updates (Polyak-Ruppert averaging: less sensitive to the last batches); 0: the last "
+        "iterate",
+    )
+    weight_transient: float = _weight("transient")
+    weight_tracking: float = _weight("tracking")
+    weight_settled: float = _weight("settled")
+    weight_rms_torque: float = _weight("rms_torque")
+    weight_peak_torque: float = _weight("peak_torque")
+    weight_divergence: float = _weight("divergence")
+    weight_worst: float = _weight("worst")
+    weight_worst_fraction: float = _weight("worst_fraction")
+    weight_no_worse: float = _weight("no_worse")
+    weight_stiffness: float | None = _weight("stiffness")
+    error_start: float = option(3.0, "s; end of the transient, start of tracking under slip")
+    settle: float | None = option(
+        None, "s; max ‖e‖ counts from here", default_text="10, or t_final/2 if shorter"
+    )
+    barrier_width: float = option(
+        0.1, "m; width of the divergence term's barrier on |ζ1|, 0 for none"
+    )
+    ranges: dict | None = option(
+        None, "the scenario distribution: wmrjax.SampleRanges fields as [low, high]", cli=False
+    )
+    t_final: float = option(20.0, "s; rollout horizon")
+    dt: float = option(1e-3, "s; RK4 step")
+    torque_limit: float | None = option(
+        None,
+        "N·m per wheel: the motors of the true robot and of the controller's model saturate "
+        "here, in training and in the held-out report; chooses the preset torque_limited",
+        default_text="no limit",
+        metavar="N_M",
+    )
+    adaptation: str | None = option(
+        None,
+        "the robust controller's adaptive laws: the paper's; conditional: frozen while the "
+        "torque saturates (anti-windup); bounded: conditional, and the outer loop's feedback "
+        "bounded to a braking speed of the model (wmrjax.robust)",
+        choices=ADAPTATIONS,
+    )
+    kinematic_law: str | None = option(
+        None,
+        "the outer law: the paper's (15), with h singular where the target is on the axle "
+        "line; point: h at the set point, which steers the velocity of P and is never "
+        "singular (wmrjax.kinematic_law)",
+        choices=KINEMATIC_LAWS,
+    )
+    saturation: str = option(
+        "hard",
+        "how the torque limit clips: exactly, or smoothly so that gradients pass saturated "
+        "stretches (wmrjax.saturation)",
+        choices=tuple(SATURATIONS),
+    )
+    plant: str = option(
+        "paper",
+        "the robot's dynamics in training and evaluation: the paper's (12), or derived from "
+        "the kinetic energy (wmrjax.lagrangian)",
+        choices=tuple(PLANTS),
+    )
+    fixed_batch: bool = option(
+        False, "reuse one training batch instead of drawing a fresh one per step"
+    )
+    grad_mode: str = option(
+        "fwd",
+        "reverse or forward-mode gradient (forward: one tangent per parameter, no memory for "
+        "the horizon; docs/performance.md)",
+        choices=("rev", "fwd"),
+    )
+    init_gains: str | None = option(
+        None,
+        "JSON file of initial parameters, as gains.json holds them",
+        default_text="the controller's default_params(), for the robust controller Gains.paper()",
+        metavar="FILE",
+    )
+    bounds: bool = option(
+        True,
+        "do not clip the parameters into the box of the controller's space() (for the robust "
+        "controller wmrjax.gains.BOUNDS)",
+        flag="--no-bounds",
+    )
+    eval_every: int = option(5, "held-out evaluation every k iterations")
+    checkpoint_every: int = option(10, "checkpoint every k iterations, 0 for never")
+    cmaes_generations: int = option(30, "CMA-ES generations")
+    cmaes_sigma: float = option(0.3, "CMA-ES initial sigma in log-gain units")
+    cmaes_popsize: int | None = option(
+        None, "CMA-ES population", default_text="cma's, 10 for 8 parameters"
+    )
+    float32: bool = option(False, "run in float32 instead of float64")
+    plots: bool = option(True, "skip the PNG plots", flag="--no-plots")
+    compile_cache: bool = option(
+        True, "compiled code kept on disk (wmrjax.compile_cache)", cli=False
+    )
+    out: str | None = option(
+        None, "output directory", default_text="a fresh ./wmrjax-runs/<timestamp>", metavar="DIR"
+    )
+    version: int = option(VERSION, "the version of this format", cli=False)
+
+    def with_presets(self) -> "TuneConfig":
+        """The settings left None filled from the preset of the torque limit, and settle
+        from the horizon."""
+        preset = PRESETS["unlimited" if self.torque_limit is None else "torque_limited"]
+        filled = {k: v for k, v in preset.items() if getattr(self, k) is None}
+        if self.settle is None:
+            filled["settle"] = min(10.0, self.t_final / 2)
+        return dataclasses.replace(self, **filled)
+
+    def weights(self) -> Weights:
+        """The objective's `Weights` of the weight_* settings."""
+        return Weights(**{name: getattr(self, f"weight_{name}") for name in Weights._fields})
+
+    def to_dict(self) -> dict:
+        """The settings as config.json holds them."""
+        return dataclasses.asdict(self)
+
+
+FIELDS = {f.name: f for f in dataclasses.fields(TuneConfig)}
+
+
+def base_type(field: dataclasses.Field) -> type:
+    """int, float, str, bool or dict: the type of a setting without its None."""
+    kind = field.type
+    if isinstance(kind, types.UnionType) or typing.get_origin(kind) is typing.Union:
+        (kind,) = [k for k in typing.get_args(kind) if k is not type(None)]
+    return kind
+
+
+def check_value(name: str, value) -> str | None:
+    """What is wrong with `value` for setting `name` (None: nothing)."""
+    field = FIELDS[name]
+    if value is None:
+        return None if field.default is None or name == "out" else f"{name} cannot be null"
+    kind = base_type(field)
+    allowed = (int, float) if kind is float else kind
+    if not isinstance(value, allowed) or (isinstance(value, bool) and kind is not bool):
+        what = "a number" if kind is float else f"of type {kind.__name__}"
+        return f"{name} must be {what}, got {value!r}"
+    choices = field.metadata["choices"]
+    if choices is not None and value not in choices:
+        return f"{name} must be one of {list(choices)}, got {value!r}"
+    return None
+
+
+# what a version-1 file (before the field existed) meant by leaving these out
+MIGRATIONS = {
+    "weight_no_worse": 0.0,  # a run started before the penalty existed
+    "weight_stiffness": 0.0,  # or before the stiffness term
+    "average_fraction": 0.0,  # or before the averaging
+    "kinematic_law": "paper",  # or before the point law
+    "controller": "robust",  # or before controllers were objects
+}
+
+
+def from_dict(values: dict, *, saved: bool = False) -> tuple[dict, list[str]]:
+    """(settings, problems) of a config file's object; saved: a run's own config.json,
+    where a version-1 file's missing settings take `MIGRATIONS`."""
+    problems = []
+    unknown = sorted(set(values) - set(FIELDS))
+    if unknown:
+        problems.append(f"unknown keys {unknown}; valid keys: {sorted(FIELDS)}")
+    version = values.get("version", 1)
+    if not isinstance(version, int) or version > VERSION:
+        problems.append(f"version {version!r} is newer than this wmrjax reads ({VERSION})")
+    known = {k: v for k, v in values.items() if k in FIELDS}
+    problems += [p for p in (check_value(k, v) for k, v in known.items()) if p]
+    if saved and version == 1:
+        known = {**MIGRATIONS, **known}
+    known.pop("version", None)  # read into this version's format
+    return known, problems
