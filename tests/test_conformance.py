@@ -19,7 +19,7 @@ from wmrjax.registry import CONTROLLERS, by_name, load_controller
 from wmrjax.saturation import SATURATIONS
 
 EXAMPLE = Path(__file__).parents[1] / "docs" / "examples" / "pid_feedforward.py"
-LIMIT = 100.0  # N·m: the start saturates (so the saturation matters), the rest does not
+LIMIT = 20.0  # N·m on the first scenario: every controller's start saturates there
 CONTROLLER_CLASSES = {**CONTROLLERS, "pid_feedforward (user's file)": None}
 
 
@@ -30,8 +30,11 @@ def _controller(name: str) -> w.Controller:
 
 
 def _batch():
+    """Two scenarios: the first under LIMIT (the saturation matters), the second without
+    (its rollout depends on the parameters throughout: a gradient to check)."""
     scenarios = w.sample_scenarios(jax.random.PRNGKey(3), 2)
-    return w.torque_limited(scenarios, limit=LIMIT)
+    first, second = (jax.tree.map(lambda x, i=i: x[i], scenarios) for i in range(2))
+    return w.stack_scenarios([w.torque_limited(first, limit=LIMIT), second])
 
 
 CASES = list(itertools.product(CONTROLLER_CLASSES, PLANTS, SATURATIONS))

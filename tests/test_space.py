@@ -80,6 +80,12 @@ def test_bad_parameters_and_domains_are_named(tmp_path):
         w.ParamSpace(jnp.ones(2), w.Positive(2.0, 1.0))
     with pytest.raises(ValueError, match="default must be finite and > 0"):
         w.ParamSpace(-jnp.ones(2), w.Positive())
+    with pytest.raises(ValueError, match="low >= 0"):
+        w.Positive(-1.0)
+    with pytest.raises(ValueError, match="distinct"):
+        w.ParamSpace(
+            {"k": jnp.ones(2), "k1": jnp.ones(())}, {"k": w.Positive(), "k1": w.Positive()}
+        )
     path = tmp_path / "params.json"
     space.save(space.default, path)
     jax.tree.map(np.testing.assert_array_equal, space.load(path), space.default)

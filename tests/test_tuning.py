@@ -524,6 +524,17 @@ def test_a_saved_config_is_versioned_and_an_old_one_migrated(tmp_path, capsys):
     assert "newer than this wmrjax reads" in capsys.readouterr().err
 
 
+def test_a_config_checks_itself_and_names_the_option():
+    from tuning.config import TuneConfig
+
+    with pytest.raises(ValueError, match="--iterations must be finite and > 0"):
+        TuneConfig(iterations=0).checked()
+    with pytest.raises(ValueError, match="--saturation smooth needs --torque-limit"):
+        TuneConfig(saturation="smooth").checked()
+    checked = TuneConfig(torque_limit=20.0, t_final=8.0).checked()
+    assert checked.settle == 4.0 and checked.adaptation == "bounded" and checked.ranges
+
+
 @pytest.mark.slow
 def test_tune_is_a_library_function_on_the_users_objects(tmp_path):
     from tuning.config import TuneConfig
@@ -555,3 +566,4 @@ def test_tune_is_a_library_function_on_the_users_objects(tmp_path):
     )
     with open(tmp_path / "history.csv") as f:
         assert "lam1" in f.readline()
+    assert json.loads((tmp_path / "config.json").read_text())["t_final"] == 1.0

@@ -8,6 +8,7 @@ default is None and that a torque limit changes takes it from a named preset
 """
 
 import dataclasses
+import math
 import types
 import typing
 
@@ -16,6 +17,7 @@ from wmrjax.kinematic_law import KINEMATIC_LAWS
 from wmrjax.plants import PLANTS
 from wmrjax.robust import ADAPTATIONS
 from wmrjax.saturation import SATURATIONS
+from wmrjax.scenario import SampleRanges
 
 VERSION = 2  # of config.json; 1: the files from before it had one
 METHODS = ("gradient", "cmaes", "both")
@@ -68,7 +70,7 @@ WEIGHT_HELP = {  # tuning.objective.Weights: each term is 1 for the initial gain
 
 
 def _weight(name: str):
-    limited = name in LIMIT_DEPENDENT
+    limited = f"weight_{name}" in LIMIT_DEPENDENT
     return option(None if limited else getattr(Weights(), name), WEIGHT_HELP[name])
 
 
@@ -94,7 +96,11 @@ class TuneConfig:
     heldout_size: int = option(16, "held-out scenarios, evaluated with the named ones")
     seed: int = option(0, "seed of the training batches and of CMA-ES")
     heldout_seed: int | None = option(None, "held-out seed", default_text="seed + 1000")
-    learning_rate: float = option(0.1, "Adam learning rate on log-gains", flag="--lr")
+    learning_rate: float = option(
+        0.1,
+        "Adam learning rate in the search coordinates (the logs of positive parameters)",
+        flag="--lr",
+    )
     lr_final: float = option(
         0.1,
         "where the learning rate falls to, as a fraction of --lr, along a cosine over "
@@ -103,7 +109,8 @@ class TuneConfig:
     clip_norm: float = option(1.0, "gradient global-norm clip")
     average_fraction: float = option(
         0.75,
-        "the gradient tuner returns the mean of the log-gains over this last fraction of its "
+        "the gradient tuner returns the mean of its iterates (in the search coordinates) over "
+        "this last fraction of its "
         "updates (Polyak-Ruppert averaging: less sensitive to the last batches); 0: the last "
         "iterate",
     )
@@ -186,9 +193,13 @@ class TuneConfig:
     eval_every: int = option(5, "held-out evaluation every k iterations")
     checkpoint_every: int = option(10, "checkpoint every k iterations, 0 for never")
     cmaes_generations: int = option(30, "CMA-ES generations")
-    cmaes_sigma: float = option(0.3, "CMA-ES initial sigma in log-gain units")
+    cmaes_sigma: float = option(
+        0.3, "CMA-ES initial sigma in the search coordinates (log units for a positive parameter)"
+    )
     cmaes_popsize: int | None = option(
-        None, "CMA-ES population", default_text="cma's, 10 for 8 parameters"
+        None,
+        "CMA-ES population",
+        default_text="cma's, 4 + 3 ln n for n parameters: 10 for the 8 gains",
     )
     float32: bool = option(False, "run in float32 instead of float64")
     plots: bool = option(True, "skip the PNG plots", flag="--no-plots")
@@ -201,13 +212,23 @@ class TuneConfig:
     version: int = option(VERSION, "the version of this format", cli=False)
 
     def with_presets(self) -> "TuneConfig":
-        """The settings left None filled from the preset of the torque limit, and settle
-        from the horizon."""
+        """The settings left None filled from the preset of the torque limit, settle
+        from the horizon, and ranges from `wmrjax.SampleRanges()`."""
         preset = PRESETS["unlimited" if self.torque_limit is None else "torque_limited"]
         filled = {k: v for k, v in preset.items() if getattr(self, k) is None}
         if self.settle is None:
             filled["settle"] = min(10.0, self.t_final / 2)
+        if self.ranges is None:
+            filled["ranges"] = {k: list(v) for k, v in SampleRanges()._asdict().items()}
         return dataclasses.replace(self, **filled)
+
+    def checked(self) -> "TuneConfig":
+        """`with_presets`, checked: a ValueError names the first bad setting by its option."""
+        config = self.with_presets()
+        problem = _problem(config)
+        if problem:
+            raise ValueError(problem)
+        return config
 
     def weights(self) -> Weights:
         """The objective's `Weights` of the weight_* settings."""
@@ -219,6 +240,70 @@ class TuneConfig:
 
 
 FIELDS = {f.name: f for f in dataclasses.fields(TuneConfig)}
+
+
+def flag(name: str) -> str:
+    """The command-line spelling of a setting, e.g. "--lr" for learning_rate."""
+    return FIELDS[name].metadata["flag"] or "--" + name.replace("_", "-")
+
+
+POSITIVE = (
+    "iterations",
+    "batch_size",
+    "pool_size",
+    "learning_rate",
+    "clip_norm",
+    "t_final",
+    "dt",
+    "eval_every",
+    "cmaes_generations",
+    "cmaes_sigma",
+)
+NONNEGATIVE = (
+    "heldout_size",
+    "error_start",
+    "barrier_width",
+    "lr_final",
+    "average_fraction",
+    "checkpoint_every",
+    *(name for name in FIELDS if name.startswith("weight_")),
+)
+
+
+def _problem(config: "TuneConfig") -> str | None:
+    """The first thing wrong with a config whose presets are applied (None: nothing),
+    naming the command-line option."""
+    for name in POSITIVE + NONNEGATIVE:
+        value = getattr(config, name)
+        low_ok = value > 0 if name in POSITIVE else value >= 0
+        if not (math.isfinite(value) and low_ok):
+            bound = "> 0" if name in POSITIVE else ">= 0"
+            return f"{flag(name)} must be finite and {bound}, got {value}"
+    for name in ("lr_final", "average_fraction", "weight_worst", "weight_worst_fraction"):
+        if getattr(config, name) > 1:
+            return f"{flag(name)} must be in [0, 1], got {getattr(config, name)}"
+    if config.t_final < config.dt:
+        return f"--t-final {config.t_final} must be at least one step, --dt {config.dt}"
+    if config.cmaes_popsize is not None and config.cmaes_popsize < 2:
+        return f"--cmaes-popsize must be >= 2 (CMA-ES ranks candidates), got {config.cmaes_popsize}"
+    if config.batch_size > config.pool_size:
+        return f"--batch-size {config.batch_size} is larger than --pool-size {config.pool_size}"
+    if not config.error_start < config.t_final:
+        return f"--error-start {config.error_start} must be before --t-final {config.t_final}"
+    if config.torque_limit is None:
+        for name, inert in (
+            ("adaptation", ("conditional", "bounded")),
+            ("saturation", ("smooth",)),
+        ):
+            if getattr(config, name) in inert:
+                return (
+                    f"{flag(name)} {getattr(config, name)} needs --torque-limit (no effect without)"
+                )
+    elif not (math.isfinite(config.torque_limit) and config.torque_limit > 0):
+        return f"--torque-limit must be finite and > 0 N·m, got {config.torque_limit}"
+    if not 0 <= config.settle < config.t_final:
+        return f"--settle {config.settle} must be in [0, --t-final {config.t_final})"
+    return None
 
 
 def base_type(field: dataclasses.Field) -> type:

@@ -8,7 +8,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from tuning.tuner import Method
+from tuning.tuner import Method, StepInfo
 from wmrjax import ParamSpace
 
 CHECKPOINT = "checkpoint_{}.pkl"
@@ -28,6 +28,11 @@ class Run(NamedTuple):
     theta: Any
     history: list[dict]
     best: Best
+
+
+def _legend_columns() -> tuple[str, ...]:
+    """The history's own columns, besides the parameters' and the evaluation's."""
+    return (*StepInfo._fields, "iteration", "elapsed_s", "heldout_loss")
 
 
 def _legend(method: str) -> str:
@@ -78,6 +83,9 @@ def run(
     Row 0 is the evaluation of theta0. With `resume`, the latest checkpoint of
     this method in out_dir is restored and the run continues where it stopped.
     """
+    reserved = set(_legend_columns()) & set(space.names())
+    if reserved:
+        raise ValueError(f"parameter names {sorted(reserved)} are columns of the history")
     path = out_dir / CHECKPOINT.format(method.name)
     if resume and path.exists():
         with open(path, "rb") as f:

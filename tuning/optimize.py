@@ -25,14 +25,13 @@ import argparse
 import dataclasses
 import datetime
 import json
-import math
 import sys
 from pathlib import Path
 
 import jax
 
 from tuning import config as settings
-from tuning.config import LIMIT_DEPENDENT, TuneConfig
+from tuning.config import LIMIT_DEPENDENT, TuneConfig, flag
 from wmrjax.compile_cache import add_compile_cache_flag, enable_compile_cache
 from wmrjax.devices import configure_cpu
 from wmrjax.scenario import SampleRanges
@@ -42,7 +41,8 @@ files written to --out:
   config.json              every setting of the run: a valid --config file, read by --resume
   result.json              every held-out metric before and after, per scenario and on average,
                            at dt and at dt/4 (the dt/4 check), the objective, gains, wall times
-  history.csv              one row per iteration: loss, gradient norm, gains, held-out loss
+  history.csv              one row per iteration: loss, gradient norm, the parameters (named
+                           by path, e.g. lam1), held-out loss
   gains.json               the tuned parameters, by field (wmrjax.Gains.load reads the
                            robust controller's; ParamSpace.load any controller's);
                            gains_cmaes.json as well with --method both
@@ -79,11 +79,6 @@ def _help(field: dataclasses.Field) -> str:
         free, limited = LIMIT_DEPENDENT[field.name]
         default = f"{limited} with --torque-limit, else {free}"
     return f"{text} (default: {default or '%(default)s'})"
-
-
-def flag(name: str) -> str:
-    """The command-line spelling of a setting, e.g. "--lr" for learning_rate."""
-    return settings.FIELDS[name].metadata["flag"] or "--" + name.replace("_", "-")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -125,71 +120,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue the run in --out from its checkpoint, with its config.json",
     )
     return p
-
-
-POSITIVE = (
-    "iterations",
-    "batch_size",
-    "pool_size",
-    "learning_rate",
-    "clip_norm",
-    "t_final",
-    "dt",
-    "eval_every",
-    "cmaes_generations",
-    "cmaes_sigma",
-)
-NONNEGATIVE = (
-    "heldout_size",
-    "error_start",
-    "barrier_width",
-    "lr_final",
-    "average_fraction",
-    "checkpoint_every",
-    *(name for name in settings.FIELDS if name.startswith("weight_")),
-)
-
-
-def _check(parser: argparse.ArgumentParser, config: TuneConfig) -> TuneConfig:
-    """The config with its presets applied, or one usage error naming the option."""
-    config = config.with_presets()
-    for name in POSITIVE + NONNEGATIVE:
-        value = getattr(config, name)
-        low_ok = value > 0 if name in POSITIVE else value >= 0
-        if not (math.isfinite(value) and low_ok):
-            bound = "> 0" if name in POSITIVE else ">= 0"
-            parser.error(f"{flag(name)} must be finite and {bound}, got {value}")
-    for name in ("lr_final", "average_fraction", "weight_worst", "weight_worst_fraction"):
-        if getattr(config, name) > 1:
-            parser.error(f"{flag(name)} must be in [0, 1], got {getattr(config, name)}")
-    if config.t_final < config.dt:
-        parser.error(f"--t-final {config.t_final} must be at least one step, --dt {config.dt}")
-    if config.cmaes_popsize is not None and config.cmaes_popsize < 2:
-        parser.error(
-            f"--cmaes-popsize must be >= 2 (CMA-ES ranks candidates), got {config.cmaes_popsize}"
-        )
-    if config.batch_size > config.pool_size:
-        parser.error(
-            f"--batch-size {config.batch_size} is larger than --pool-size {config.pool_size}"
-        )
-    if not config.error_start < config.t_final:
-        parser.error(
-            f"--error-start {config.error_start} must be before --t-final {config.t_final}"
-        )
-    if config.torque_limit is None:
-        for name, inert in (
-            ("adaptation", ("conditional", "bounded")),
-            ("saturation", ("smooth",)),
-        ):
-            if getattr(config, name) in inert:
-                parser.error(
-                    f"{flag(name)} {getattr(config, name)} needs --torque-limit (no effect without)"
-                )
-    elif not (math.isfinite(config.torque_limit) and config.torque_limit > 0):
-        parser.error(f"--torque-limit must be finite and > 0 N·m, got {config.torque_limit}")
-    if not 0 <= config.settle < config.t_final:
-        parser.error(f"--settle {config.settle} must be in [0, --t-final {config.t_final})")
-    return config
 
 
 def _ranges(parser: argparse.ArgumentParser, given) -> dict:
@@ -262,7 +192,10 @@ def parse_args(argv=None, parser: argparse.ArgumentParser | None = None) -> Tune
             **{name: getattr(args, name) for name in settings.FIELDS if hasattr(args, name)}
         )
     config = dataclasses.replace(config, ranges=_ranges(parser, config.ranges))
-    return _check(parser, config)
+    try:
+        return config.checked()
+    except ValueError as exc:
+        parser.error(str(exc))
 
 
 def _out_dir(config: TuneConfig) -> Path:
@@ -311,6 +244,9 @@ def main(argv=None, controller=None) -> dict:
     resume = parser.parse_known_args(argv)[0].resume
     if controller is not None:
         config = dataclasses.replace(config, controller=repr(controller))
+    elif ".py:" in config.controller:  # a user's file: found again from any directory
+        where, _, name = config.controller.rpartition(":")
+        config = dataclasses.replace(config, controller=f"{Path(where).resolve()}:{name}")
     config = dataclasses.replace(config, out=str(_out_dir(config)))
     configure_cpu(strict=False)  # every core a device, whole loops as one kernel; before any array
     jax.config.update("jax_enable_x64", not config.float32)
@@ -326,7 +262,6 @@ def main(argv=None, controller=None) -> dict:
     except OSError as exc:
         parser.error(f"--out {out}: cannot create the directory ({exc.strerror})")
     print(f"output directory: {out.resolve()}", flush=True)
-    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
     result = tune(config, controller, params0, resume=resume)
     print(f"done in {result['wall_time_s']:.1f} s; results in {out.resolve()}")
     return result

@@ -53,9 +53,9 @@ from wmrjax import (
     torque_limited,
 )
 from wmrjax.devices import replicate
-from wmrjax.plants import PLANTS
+from wmrjax.plants import PLANTS, Plant
 from wmrjax.registry import build_controller
-from wmrjax.saturation import SATURATIONS
+from wmrjax.saturation import SATURATIONS, Saturation
 
 DT_CHECK_TOLERANCE = 0.02  # relative change of an average metric at dt/4 that flags an artefact
 REACH_TOLERANCE = 0.02  # the comparison also times "within 2 % of the other's best"
@@ -70,8 +70,11 @@ def controller_of(config: TuneConfig) -> Controller:
     )
 
 
-def objective_of(config: TuneConfig, controller: Controller) -> Objective:
-    """The `Objective` of a config for `controller`."""
+def objective_of(
+    config: TuneConfig, controller: Controller, plant: Plant | None = None, saturation=None
+) -> Objective:
+    """The `Objective` of a config for `controller`; plant, saturation: objects that
+    replace the config's named ones."""
     cost = CostConfig(
         error_start=config.error_start, barrier_width=config.barrier_width, settle=config.settle
     )
@@ -80,8 +83,8 @@ def objective_of(config: TuneConfig, controller: Controller) -> Objective:
         dt=config.dt,
         t_final=config.t_final,
         controller=controller,
-        plant=PLANTS[config.plant],
-        saturation=SATURATIONS[config.saturation],
+        plant=plant or PLANTS[config.plant],
+        saturation=saturation or SATURATIONS[config.saturation],
     )
     return Objective(cost, settings, weights, Floors(), controller.space())
 
@@ -273,19 +276,33 @@ def _baseline(config, objective: Objective, params0, heldout) -> tuple[dict, str
     return user_metrics(costs_of(gains, heldout, objective, settings)), label
 
 
-def tune(config: TuneConfig, controller: Controller, params0=None, *, resume: bool = False) -> dict:
+def tune(
+    config: TuneConfig,
+    controller: Controller,
+    params0=None,
+    *,
+    plant: Plant | None = None,
+    saturation: Saturation | None = None,
+    resume: bool = False,
+) -> dict:
     """Tune `controller` from params0 (default: its `default_params()`) as `config` says;
-    write everything to `config.out` and return what result.json holds.
+    write config.json and everything else to `config.out`; return what result.json holds.
 
-    config: a `TuneConfig` with its presets applied (`TuneConfig.with_presets`; the
-    command line does it); resume: continue from the checkpoints in config.out.
-    Set the precision (jax_enable_x64, `config.float32`) before calling.
+    config: a `TuneConfig` (checked here, `TuneConfig.checked`: ValueError naming the
+    first bad setting); plant, saturation: your own objects in place of the config's
+    named ones; resume: continue from the checkpoints in config.out. Set the precision
+    (jax_enable_x64, `config.float32`) before calling.
     """
     started = time.perf_counter()
+    config = config.checked()
+    if config.out is None:
+        raise ValueError("config.out: the output directory, is needed")
     out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "config.json", config.to_dict())
     params0 = controller.default_params() if params0 is None else params0
     controller.check_params(params0)
-    objective = objective_of(config, controller)
+    objective = objective_of(config, controller, plant, saturation)
     space = objective.space
     box = space.box() if config.bounds else None
     theta0 = space.to_vector(params0)
@@ -406,7 +423,8 @@ def tune(config: TuneConfig, controller: Controller, params0=None, *, resume: bo
             "cost": objective.cost._asdict(),
         },
         "heldout_scenarios": names,
-        "fl_baseline": {"gains": fl_gains, **{m: mean_of_defined(v) for m, v in fl_before.items()}},
+        "fl_initial_gains": {m: mean_of_defined(v) for m, v in fl_before.items()},
+        "fl_gains": fl_gains,  # "the initial gains", or Gains.paper() for another controller
         "methods": results,
         "comparison": comparison,
         "wall_time_s": time.perf_counter() - started,

@@ -27,7 +27,7 @@ class Reason(enum.IntEnum):
     NONFINITE = 1  # a state became NaN or inf
     ERROR_BOUND = 2  # ‖e‖ exceeded DivergenceLimits.error_max
     SINGULAR = 3  # |ζ1| fell below DivergenceLimits.zeta1_min: h is (nearly) singular
-    STATE_BOUND = 4  # a wheel speed or adaptive gain exceeded its bound
+    STATE_BOUND = 4  # a wheel speed or an entry of the controller's state exceeded its bound
 
 
 class DivergenceLimits(NamedTuple):

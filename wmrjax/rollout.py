@@ -159,8 +159,9 @@ class Evaluation(NamedTuple):
     applied_torque: Array
 
 
-def _check_output(controller: Controller, out: ControlOutput, state) -> None:
-    """At trace time: a controller's output has the shapes the rollout integrates."""
+def _check_output(controller: Controller, out: ControlOutput, state) -> ControlOutput:
+    """At trace time: a controller's output has the shapes the rollout integrates; its
+    state rate is cast to the state's dtypes."""
     shapes = {name: np.shape(getattr(out, name)) for name in ("torque", "error", "s")}
     bad = {name: shape for name, shape in shapes.items() if shape != (2,)}
     if bad:
@@ -171,6 +172,9 @@ def _check_output(controller: Controller, out: ControlOutput, state) -> None:
             f"{controller!r}: its state_rate {rate_shapes} must have the structure and "
             f"shapes of its state (init_state) {jax.tree.map(np.shape, state)}"
         )
+    return out._replace(
+        state_rate=jax.tree.map(lambda r, x: r.astype(x.dtype), out.state_rate, state)
+    )
 
 
 def closed_loop(controller: Controller, plant: Plant, saturate: Saturation):
@@ -185,7 +189,7 @@ def closed_loop(controller: Controller, plant: Plant, saturate: Saturation):
         out = controller(
             u.target, y.pose, y.wheel_speed, y.control_state, params, scenario.estimate
         )
-        _check_output(controller, out, y.control_state)
+        out = _check_output(controller, out, y.control_state)
         applied = saturate(out.torque, scenario.robot.torque_limit)
         pose_dot, accel = plant(u, y.pose, y.wheel_speed, applied, scenario.robot)
         error_sq, counted = jnp.sum(out.error**2), u.t >= cost.error_start
@@ -227,7 +231,7 @@ def _rollout(params, scenario, cost, limits, *, controller, plant, saturation, d
     args = (params, scenario, cost)
     model = scenario.estimate
     zero = jnp.zeros((), dtype)
-    state0 = controller.init_state(params, model)
+    state0 = jax.tree.map(lambda x: jnp.asarray(x, dtype), controller.init_state(params, model))
     y0 = LoopState(scenario.pose0, jnp.zeros(2, dtype), state0, zero, zero, zero)
 
     singular = controller.singular  # a law with a singular set has a limit and a barrier on it

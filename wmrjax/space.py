@@ -31,6 +31,10 @@ class Positive:
     low: float = 0.0
     high: float = math.inf
 
+    def __post_init__(self):
+        if not self.low >= 0:
+            raise ValueError(f"Positive needs low >= 0 (its log is searched), got {self.low}")
+
     def forward(self, x: Array, xp=jnp) -> Array:
         """Natural units → search coordinates (xp: jax.numpy, or numpy for NumPy arrays)."""
         with np.errstate(divide="ignore"):  # a bound at 0 is -inf
@@ -110,6 +114,8 @@ class ParamSpace:
             if not domain.low <= domain.high:
                 raise ValueError(f"the bounds of {name} must have low <= high, got {domain}")
         self.check(default, "default")
+        if len(set(self.names())) != self.size:
+            raise ValueError(f"the entries' names {self.names()} must be distinct")
 
     def names(self) -> tuple[str, ...]:
         """One name per entry of θ: the leaf's path, plus a 1-based index for arrays."""

@@ -4,6 +4,7 @@ Values that are already tracers (inside a user's jit or vmap) cannot be read
 and are skipped; shapes are still checked where they are known.
 """
 
+import dataclasses
 import math
 
 import jax
@@ -184,13 +185,17 @@ def check_component(name: str, value, base: type) -> None:
             f"{name} must be a wmrjax.{base.__name__} instance (or, in simulate and "
             f"tracking_cost, a registered name), got {value!r}"
         )
+    frozen = dataclasses.is_dataclass(value) and value.__dataclass_params__.frozen
     try:
         hash(value)
     except TypeError:
+        frozen = False
+    if not frozen:
         raise ValueError(
-            f"{name} {value!r} is not hashable: define its class with "
-            "@dataclasses.dataclass(frozen=True) and give it hashable fields"
-        ) from None
+            f"{name} {value!r} must be a frozen dataclass with hashable fields: define its "
+            "class with @dataclasses.dataclass(frozen=True) (jax.jit compiles one rollout "
+            "per distinct value)"
+        )
 
 
 def check_call(

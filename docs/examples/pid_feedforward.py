@@ -20,13 +20,10 @@ from pathlib import Path
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 
-jax.config.update("jax_enable_x64", True)
-
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-import wmrjax as w  # noqa: E402
+import wmrjax as w
 
 
 class PIDGains(NamedTuple):
@@ -140,6 +137,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", required=True, help="output directory of the tuning run")
     parser.add_argument("--quick", action="store_true", help="tiny sizes, for CI")
     args = parser.parse_args(argv)
+    jax.config.update("jax_enable_x64", True)  # here, not on import: the tuner sets its own
     controller = PIDFeedforward()
     params = controller.default_params()
     simulate(controller, params)
