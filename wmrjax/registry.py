@@ -37,7 +37,10 @@ def load_controller(spec: str) -> type[Controller]:
     if spec in CONTROLLERS:
         return CONTROLLERS[spec]
     if ":" not in spec:
-        check_option("controller", spec, CONTROLLERS)
+        raise ValueError(
+            f"controller must be one of {sorted(CONTROLLERS)}, or FILE.py:CLASS or "
+            f"MODULE:CLASS for a controller of your own, got {spec!r}"
+        )
     where, _, name = spec.rpartition(":")
     if where.endswith(".py"):
         module = _load_file(Path(where), spec)
