@@ -21,6 +21,7 @@ from wmrjax.scenario import SampleRanges
 
 VERSION = 2  # of config.json; 1: the files from before it had one
 METHODS = ("gradient", "cmaes", "both")
+ROBUST = ("none", "adversarial")
 
 # the values of the settings left None, without and with a torque limit
 PRESETS = {
@@ -113,6 +114,22 @@ class TuneConfig:
         "this last fraction of its "
         "updates (Polyak-Ruppert averaging: less sensitive to the last batches); 0: the last "
         "iterate",
+    )
+    robust: str = option(
+        "none",
+        "adversarial: each gradient step first moves every batch scenario's slips toward its "
+        "worst case in the box of experiments.worst_case --space paper_box (PGD, warm-started "
+        "from the scenario's last visit), then descends on the objective of the drawn "
+        "scenarios plus --adversary-share × the tracking and divergence terms of the attacked "
+        "ones (tuning.adversary)",
+        choices=ROBUST,
+    )
+    adversary_steps: int = option(2, "--robust adversarial: ascent steps per training step")
+    adversary_step_size: float = option(
+        0.05, "--robust adversarial: each ascent step, as a fraction of each entry's box width"
+    )
+    adversary_share: float = option(
+        0.5, "--robust adversarial: the weight of the attacked scenarios' terms, in [0, 1]"
     )
     weight_transient: float = _weight("transient")
     weight_tracking: float = _weight("tracking")
@@ -258,6 +275,7 @@ POSITIVE = (
     "eval_every",
     "cmaes_generations",
     "cmaes_sigma",
+    "adversary_step_size",
 )
 NONNEGATIVE = (
     "heldout_size",
@@ -266,6 +284,8 @@ NONNEGATIVE = (
     "lr_final",
     "average_fraction",
     "checkpoint_every",
+    "adversary_steps",
+    "adversary_share",
     *(name for name in FIELDS if name.startswith("weight_")),
 )
 
@@ -279,7 +299,15 @@ def _problem(config: "TuneConfig") -> str | None:
         if not (math.isfinite(value) and low_ok):
             bound = "> 0" if name in POSITIVE else ">= 0"
             return f"{flag(name)} must be finite and {bound}, got {value}"
-    for name in ("lr_final", "average_fraction", "weight_worst", "weight_worst_fraction"):
+    if config.robust == "adversarial" and config.method != "gradient":
+        return f"--robust adversarial needs --method gradient, got --method {config.method}"
+    for name in (
+        "lr_final",
+        "average_fraction",
+        "weight_worst",
+        "weight_worst_fraction",
+        "adversary_share",
+    ):
         if getattr(config, name) > 1:
             return f"{flag(name)} must be in [0, 1], got {getattr(config, name)}"
     if config.t_final < config.dt:

@@ -129,9 +129,44 @@ def mean_of_defined(values: np.ndarray) -> float:
     return float(defined.mean()) if defined.size else float("nan")
 
 
+def _worst(values) -> int | None:
+    """Index of the scenario where a metric is largest, NaNs skipped (the first on a tie);
+    None if it is NaN on every scenario."""
+    values = np.asarray(values, dtype=float)
+    defined = np.flatnonzero(~np.isnan(values))
+    return int(defined[np.argmax(values[defined])]) if defined.size else None
+
+
+def _at(values, i: int | None) -> float:
+    return math.nan if i is None else float(values[i])
+
+
 def compare(names: list[str], before: dict, after: dict) -> dict:
-    """Every metric before and after, per scenario and on average (over the scenarios
-    where both are defined), with the relative change of the average."""
+    """Every metric before and after, per scenario, on average and in the worst case.
+
+    **Arguments:**
+
+    - `names`: the scenarios' names, in the order of the metrics' entries.
+    - `before`, `after`: per-scenario metrics (`user_metrics`) of the initial and the
+        tuned gains; every metric is lower-is-better.
+
+    **Returns:**
+
+    A dict of plain floats, strings, lists and None (JSON-able):
+
+    - `average`: per metric, `before`, `after` (means over the scenarios where both are
+        defined) and `change`, the relative change of the mean.
+    - `diverged`: the number of scenarios diverged, `before` and `after`.
+    - `worst`: per metric, `before` and `after`, the largest value of each (NaNs
+        skipped), `before_scenario` and `after_scenario`, where it is (None, with NaN
+        values, if the metric is NaN on every scenario), `change` = after/before - 1,
+        and `after_on_before_scenario`, the tuned value where the initial gains were
+        worst. Its `diverged` lists the diverged scenarios by name, `before` and `after`:
+        a metric is measured over a rollout's healthy window, so a diverged scenario
+        can look good in it.
+    - `per_scenario`: per scenario name, each metric's `before` and `after` and
+        `diverged`.
+    """
     per_scenario = {}
     for i, name in enumerate(names):
         row = {m: {"before": float(before[m][i]), "after": float(after[m][i])} for m in METRICS}
@@ -150,8 +185,25 @@ def compare(names: list[str], before: dict, after: dict) -> dict:
         mean_b, mean_a = float(b[both].mean()), float(a[both].mean())
         change = mean_a / mean_b - 1 if mean_b else math.nan
         average[m] = {"before": mean_b, "after": mean_a, "change": change}
-    diverged = {k: int(np.sum(v["diverged"])) for k, v in (("before", before), ("after", after))}
-    return {"average": average, "diverged": diverged, "per_scenario": per_scenario}
+    runs = (("before", before), ("after", after))
+    diverged = {k: int(np.sum(v["diverged"])) for k, v in runs}
+    worst = {}
+    for m in METRICS:
+        b, a = before[m], after[m]
+        i_b, i_a = _worst(b), _worst(a)
+        worst_b, worst_a = _at(b, i_b), _at(a, i_a)
+        worst[m] = {
+            "before": worst_b,
+            "after": worst_a,
+            "before_scenario": None if i_b is None else names[i_b],
+            "after_scenario": None if i_a is None else names[i_a],
+            "change": worst_a / worst_b - 1 if worst_b else math.nan,  # NaN stays NaN
+            "after_on_before_scenario": _at(a, i_b),
+        }
+    worst["diverged"] = {
+        k: [name for name, lost in zip(names, v["diverged"], strict=True) if lost] for k, v in runs
+    }
+    return {"average": average, "diverged": diverged, "worst": worst, "per_scenario": per_scenario}
 
 
 def paper_run(params, scenario: Scenario, settings: RolloutSettings):

@@ -4,7 +4,9 @@ cliffs in the loss."""
 import jax
 import jax.numpy as jnp
 import optax
+from jax import Array
 
+from tuning.adversary import Adversary, attack, robust_loss
 from tuning.objective import Objective, batch_loss
 from tuning.tuner import Method, StepInfo
 from wmrjax.devices import replicate
@@ -25,17 +27,19 @@ def make_optimizer(
     )
 
 
-def loss_and_grad(objective: Objective, grad_mode: str):
+def loss_and_grad(objective: Objective, grad_mode: str, loss=None):
     """theta, batch -> ((loss, (Terms, Costs)), gradient), by reverse or forward mode.
 
-    batch: a `tuning.objective.Batch` (scenarios and their reference costs).
+    batch: a `tuning.objective.Batch` (scenarios and their reference costs); loss:
+    (theta, batch) -> (value, aux), default `batch_loss` of the objective.
 
     Forward mode pushes one tangent per parameter (eight for the gains) through the
     rollout: memory independent of the horizon, and the same gradient as reverse mode.
     """
+    if loss is None:
 
-    def loss(theta, batch):
-        return batch_loss(theta, batch.scenarios, batch.reference, objective)
+        def loss(theta, batch):
+            return batch_loss(theta, batch.scenarios, batch.reference, objective)
 
     if grad_mode == "rev":
         return jax.value_and_grad(loss, has_aux=True)
@@ -64,9 +68,11 @@ def gradient_method(
     grad_mode: str = "rev",
     max_bad_steps: int = 1000,
     average_from: int | None = None,
+    adversary: Adversary | None = None,
+    points0: Array | None = None,
 ) -> Method:
     """The default tuner as a `Method`; its state is (theta, optimizer state, steps
-    taken, average of the iterates, how many it holds).
+    taken, average of the iterates, how many it holds[, adversarial points]).
 
     box: (low, high) of θ that each update is clipped into (`ParamSpace.box`); None: none.
 
@@ -75,23 +81,37 @@ def gradient_method(
     gradient scatter around the minimiser, and their mean is closer to it, and
     less sensitive to where one unlucky batch left the last one); None: the
     last iterate.
+
+    adversary: robust tuning (`tuning.adversary`): each step attacks the batch first,
+    from the points (pool size, its space's size) where the last visit of each pool
+    scenario left them, points0 at the start; batches then need their `index`.
     """
     optimizer = make_optimizer(learning_rate, clip_norm, max_bad_steps, decay_steps, lr_final)
-    value_and_grad = loss_and_grad(objective, grad_mode)
 
     @jax.jit
-    def update(theta, opt_state, batch):
+    def update(theta, opt_state, batch, points):
+        if adversary is None:
+            value_and_grad = loss_and_grad(objective, grad_mode)
+        else:
+            moved = attack(theta, batch, points[batch.index], objective, adversary)
+            points = points.at[batch.index].set(moved)
+
+            def loss(th, b):
+                return robust_loss(th, b, moved, objective, adversary)
+
+            value_and_grad = loss_and_grad(objective, grad_mode, loss)
         (loss, (_, costs)), grad = value_and_grad(theta, batch)
         updates, opt_state = optimizer.update(grad, opt_state, theta)
         theta = optax.apply_updates(theta, updates)
         theta = theta if box is None else jnp.clip(theta, *box)
-        return theta, opt_state, loss, jnp.linalg.norm(grad), jnp.sum(costs.diverged)
+        return theta, opt_state, points, loss, jnp.linalg.norm(grad), jnp.sum(costs.diverged)
 
     def step(state, batch):
         if len(state) == 2:  # a checkpoint from before the averaging: the last iterate
             state = (*state, 0, state[0], 0)
-        theta, opt_state, steps, mean, n_mean = state
-        theta, opt_state, loss, grad_norm, n_div = update(theta, opt_state, batch)
+        theta, opt_state, steps, mean, n_mean, *points = state
+        points = points[0] if points else None
+        theta, opt_state, points, loss, grad_norm, n_div = update(theta, opt_state, batch, points)
         steps += 1
         if average_from is not None and steps >= average_from:
             n_mean += 1
@@ -101,13 +121,22 @@ def gradient_method(
             grad_norm=float(grad_norm),
             skipped=int(opt_state.total_notfinite),
             diverged=int(n_div),
-            rollouts=int(jax.tree.leaves(batch.scenarios)[0].shape[0]),
+            rollouts=int(jax.tree.leaves(batch.scenarios)[0].shape[0]) * rollouts_per_scenario,
         )
-        return (theta, opt_state, steps, mean, n_mean), info
+        state = (theta, opt_state, steps, mean, n_mean)
+        return (state if points is None else (*state, points)), info
+
+    # the rollouts of a step per scenario: value and gradient, plus the attack's steps and
+    # the attacked value and gradient
+    rollouts_per_scenario = 1 if adversary is None else 2 + adversary.steps
+
+    def init(theta):
+        state = (*replicate((theta, optimizer.init(theta))), 0, theta, 0)
+        return state if adversary is None else (*state, replicate(points0))
 
     return Method(
         name="gradient",
-        init=lambda theta: (*replicate((theta, optimizer.init(theta))), 0, theta, 0),
+        init=init,
         step=step,
         params=lambda state: state[3] if state[4] else state[0],
     )

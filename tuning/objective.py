@@ -237,10 +237,12 @@ def batch_costs(params, scenarios: Scenario, cost: CostConfig, settings: Rollout
 
 
 class Batch(NamedTuple):
-    """A batch to score: scenarios and the initial gains' `Costs` on them (the normalisers)."""
+    """A batch to score: scenarios and the initial gains' `Costs` on them (the normalisers);
+    index: their places in the training pool (for robust tuning's warm starts), if any."""
 
     scenarios: Scenario
     reference: Costs
+    index: Array | None = None
 
 
 class Objective(NamedTuple):

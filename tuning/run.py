@@ -11,6 +11,7 @@ import jaxlib
 import numpy as np
 import optax
 
+from tuning.adversary import slip_adversary, starting_points
 from tuning.cmaes import cmaes_method
 from tuning.config import TuneConfig
 from tuning.evaluation import (
@@ -104,7 +105,16 @@ def average_start(iterations: int, fraction: float) -> int | None:
     return iterations - max(1, round(fraction * iterations)) + 1
 
 
-def _methods(config, objective, box):
+def _methods(config, objective, box, pool: Scenario):
+    adversary = points0 = None
+    if config.robust == "adversarial":
+        adversary = slip_adversary(
+            pool,
+            steps=config.adversary_steps,
+            step_size=config.adversary_step_size,
+            share=config.adversary_share,
+        )
+        points0 = starting_points(adversary, pool)
     gradient = gradient_method(
         objective,
         learning_rate=config.learning_rate,
@@ -114,6 +124,8 @@ def _methods(config, objective, box):
         lr_final=config.lr_final,
         grad_mode=config.grad_mode,
         average_from=average_start(config.iterations, config.average_fraction),
+        adversary=adversary,
+        points0=points0,
     )
     cmaes = cmaes_method(
         objective,
@@ -193,8 +205,9 @@ def _best_heldout(history: list[dict]) -> float:
 
 
 def _training_batches(config, ranges: SampleRanges, params0, objective: Objective):
-    """train_batch(iteration) -> `Batch`: a draw without replacement from a fixed pool of
-    `pool_size` scenarios whose reference costs (at dt/4) are computed once."""
+    """(train_batch, pool): train_batch(iteration) -> `Batch`, a draw without replacement
+    from the fixed `pool` of `pool_size` scenarios whose reference costs (at dt/4) are
+    computed once."""
     key = jax.random.PRNGKey(config.seed)
     pool = limited(config, sample_scenarios(key, config.pool_size, ranges))
     # params0 closed over (a compile-time constant): passed as an argument, as `costs_of`
@@ -206,9 +219,9 @@ def _training_batches(config, ranges: SampleRanges, params0, objective: Objectiv
         draw = 0 if config.fixed_batch else iteration + 1
         index = jax.random.permutation(jax.random.fold_in(key, draw), config.pool_size)
         index = index[: config.batch_size]
-        return Batch(*jax.tree.map(lambda x: x[index], (pool, reference)))
+        return Batch(*jax.tree.map(lambda x: x[index], (pool, reference)), index)
 
-    return train_batch
+    return train_batch, pool
 
 
 def _format_report(report: dict, label: str) -> str:
@@ -219,6 +232,29 @@ def _format_report(report: dict, label: str) -> str:
         )
     d = report["diverged"]
     lines.append(f"  {'diverged':18s} {d['before']:10d} -> {d['after']:10d}")
+    return "\n".join(lines)
+
+
+def _format_worst(report: dict) -> str:
+    """The worst scenario per metric of a `compare` report, one line each, then the
+    diverged scenarios by name (a metric covers only a rollout's healthy window)."""
+    worst = report["worst"]
+    lines = [
+        "worst scenario per metric (before -> after, change of the worst; "
+        "[where the initial gains were worst: after])"
+    ]
+    for m in METRICS:
+        w = worst[m]
+        lines.append(
+            f"  {m:18s} worst before {w['before']:.4g} ({w['before_scenario']}) -> after "
+            f"{w['after']:.4g} ({w['after_scenario']})  {100 * w['change']:+.1f} %  "
+            f"[{w['before_scenario']}: {w['after_on_before_scenario']:.4g}]"
+        )
+    d = worst["diverged"]
+    lines.append(
+        f"  {'diverged':18s} before: {', '.join(d['before']) or 'none'} -> "
+        f"after: {', '.join(d['after']) or 'none'}"
+    )
     return "\n".join(lines)
 
 
@@ -314,7 +350,7 @@ def tune(
     heldout = limited(config, heldout)
     fine_settings = reference_settings(objective.settings)  # also the dt/4 check's step
     reference = costs_of(params0, heldout, objective, fine_settings)
-    train_batch = _training_batches(config, ranges, params0, objective)
+    train_batch, pool = _training_batches(config, ranges, params0, objective)
 
     evaluations = {}  # theta bytes -> evaluation: the harness and the report ask for the same ones
 
@@ -333,7 +369,7 @@ def tune(
     print(_format_baseline(fl_before, names, fl_gains), flush=True)
 
     histories, finals, bests = {}, {}, {}
-    for method, iterations in _methods(config, objective, box):
+    for method, iterations in _methods(config, objective, box, pool):
         theta, history, best = run(
             method,
             theta0,
@@ -398,6 +434,7 @@ def tune(
             f"({100 * results[name]['heldout_loss_change']:+.1f} %)"
         )
         print(_format_report(fine_report, f"[{name}] at dt/4 = {config.dt / 4:g} s"))
+        print(_format_worst(fine_report))
         print(_format_scenarios(fine_report))
         worst = check["worst"]
         verdict = "WARNING: an integration artefact" if check["artefact"] else "ok"

@@ -35,7 +35,9 @@ from wmrjax.scenario import (
     sample_scenarios,
     scenario_at,
     stack_scenarios,
+    with_knots,
 )
+from wmrjax.scenario_space import ScenarioSpace
 from wmrjax.signals import Signals, TargetState, signals_at
 from wmrjax.space import ParamSpace, Positive, Real
 
@@ -63,6 +65,7 @@ __all__ = [
     "Saturation",
     "SaveAt",
     "Scenario",
+    "ScenarioSpace",
     "Signals",
     "Sinusoid",
     "SlipProfile",
@@ -95,4 +98,5 @@ __all__ = [
     "tracking_cost",
     "tracking_cost_batch",
     "trajectory_metrics",
+    "with_knots",
 ]

@@ -28,6 +28,11 @@ class SlipProfile(NamedTuple):
     overlap). ramp = 0 (the default) is a hard step: the slip velocity jumps,
     the acceleration gets no impulse, and the derivatives in t_on, t_off are 0.
 
+    A profile may add K knots (`with_knots`): values at t = 0, knot_step, …,
+    (K - 1)·knot_step, joined by smoothsteps (C¹, flat at each knot, so the slip
+    acceleration is continuous) and held at the last value after; not windowed.
+    The largest slip rate between knots i and i + 1 is 1.5·|Δ value|/knot_step.
+
     Fields:
         bias: (3,) m/s.
         amp: (3,) m/s.
@@ -36,6 +41,8 @@ class SlipProfile(NamedTuple):
         t_on: () s, the slips start here.
         t_off: () s, and end here (+inf: never).
         ramp: () s, ≥ 0, the duration of each edge of the window.
+        knots: (K, 3) m/s, K ≥ 2, the knot values added to the sinusoid; None: none.
+        knot_step: () s, > 0, the time between knots; None with knots None.
     """
 
     bias: Array
@@ -45,6 +52,8 @@ class SlipProfile(NamedTuple):
     t_on: Array
     t_off: Array
     ramp: Array = 0.0
+    knots: Array | None = None
+    knot_step: Array | None = None
 
 
 class Sinusoid(NamedTuple):
@@ -134,7 +143,39 @@ def slip_at(slip: SlipProfile, t: Array, anchor: Array | None = None) -> tuple[A
         window, base = materialize((window, base), anchor)
     vel = window * base
     acc = window_rate * base + window * slip.amp * slip.freq * jnp.cos(arg)
+    if slip.knots is None:
+        return vel, acc
+    knot_vel, knot_acc = _knot_profile(slip.knots, slip.knot_step, t)
+    return vel + knot_vel, acc + knot_acc
+
+
+def _knot_profile(knots: Array, step: Array, t: Array) -> tuple[Array, Array]:
+    """The knots' smoothstep profile (3,) m/s and its time derivative (3,) m/s² at t."""
+    position = jnp.clip(t / step, 0.0, knots.shape[0] - 1.0)
+    index = jnp.minimum(jnp.floor(position), knots.shape[0] - 2).astype(jnp.int32)
+    u = position - index
+    jump = knots[index + 1] - knots[index]
+    vel = knots[index] + jump * u**2 * (3 - 2 * u)
+    inside = (t >= 0) & (t <= (knots.shape[0] - 1) * step)
+    acc = jnp.where(inside, jump * 6 * u * (1 - u) / step, 0.0)
     return vel, acc
+
+
+def with_knots(scenario: Scenario, count: int, step: float, values=None) -> Scenario:
+    """The scenario with `count` slip knots every `step` s (values (count, 3) m/s, default 0)
+    added to its slips; on a batch, the same knots for every scenario."""
+    if count < 2 or not step > 0:
+        raise ValueError(f"knots need count >= 2 and step > 0, got count={count}, step={step}")
+    values = jnp.zeros((count, 3)) if values is None else values
+    knots = float_array(values)
+    if knots.shape != (count, 3):
+        raise ValueError(f"knot values must have shape ({count}, 3), got {knots.shape}")
+    batch = jnp.shape(scenario.slip.t_on)
+    slip = scenario.slip._replace(
+        knots=jnp.broadcast_to(knots, (*batch, count, 3)),
+        knot_step=jnp.broadcast_to(float_array(step), batch),
+    )
+    return scenario._replace(slip=slip)
 
 
 def sinusoid_at(wave: Sinusoid, t: Array) -> Array:

@@ -104,6 +104,7 @@ def check_scenario(scenario: Scenario, batch_ndim: int = 0) -> None:
         raise ValueError(f"scenario must be a wmrjax.Scenario, got {type(scenario).__name__}")
     _reject_sequences(scenario, "scenario", "write jnp.asarray({value!r})")
     reference = dict(_named_leaves(paper_scenario()))
+    reference.update(_knot_shapes(scenario.slip, batch_ndim))
     batch_shape = None
     for name, leaf in _named_leaves(scenario):
         batch_shape = _check_batch_shape(
@@ -124,8 +125,22 @@ def check_scenario(scenario: Scenario, batch_ndim: int = 0) -> None:
             low_ok = value >= 0 if name in _NONNEGATIVE else value > 0
             if not np.all(low_ok):
                 raise ValueError(f"scenario.{name} must be positive, got {value}")
+        if name == "slip.knot_step" and not np.all(value > 0):
+            raise ValueError(f"scenario.slip.knot_step must be > 0 s, got {value}")
         if name == "slip.ramp" and np.any(value < 0):
             raise ValueError(f"scenario.slip.ramp must be >= 0 s (0: a hard step), got {value}")
+
+
+def _knot_shapes(slip, batch_ndim: int) -> dict[str, np.ndarray]:
+    """Templates of the knot leaves, (K, 3) and (), if the profile has knots; K ≥ 2."""
+    if slip.knots is None and slip.knot_step is None:
+        return {}
+    if slip.knots is None or slip.knot_step is None:
+        raise ValueError("scenario.slip needs knots and knot_step together (wmrjax.with_knots)")
+    shape = np.shape(slip.knots)[batch_ndim:]
+    if len(shape) != 2 or shape[0] < 2 or shape[1] != 3:
+        raise ValueError(f"scenario.slip.knots must have shape (K, 3), K >= 2, got {shape}")
+    return {"slip.knots": np.zeros(shape), "slip.knot_step": np.zeros(())}
 
 
 def check_timing(dt: float, t_final: float) -> int:

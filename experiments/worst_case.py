@@ -1,0 +1,262 @@
+"""Falsification: the slips that break a fixed controller, searched three ways.
+
+    python -m experiments.worst_case [--gains F] [--space NAME] [--budget N] [--quick]
+
+For each seed, projected gradient ascent (restarts vmapped), uniform random
+search and CMA-ES each spend `--budget` rollouts on the same attack (`--objective`:
+ISE from --error-start, max ‖e‖ after --settle, or peak torque) over the same box
+(`--space`, `wmrjax.scenario_space.SPACES`). A value-and-gradient is counted as
+the rollouts it costs in wall time, measured at the start of the run (the
+"cost_ratio" of worst_case.json). Reported per method, over the seeds: the worst
+value found, the rollouts spent when a value first reached --threshold × the
+nominal (the space's template, e.g. the paper's slips) and when a divergence was
+first found, mean and median (a seed that never reached it counts as +inf in
+the median and is left out of the mean, which says over how many), and the
+fraction of the rollouts that reached it (of random search: an estimate of the
+probability p that a uniform draw does, so that it needs 1/p draws on average). Writes
+worst_case.json, worst_theta.json (the worst scenario's free leaves) and
+worst_case.png (its slips beside the nominal ones, and the trajectory under
+it) to --out.
+"""
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from experiments.common import output_dir, start_jax
+from wmrjax.compile_cache import add_compile_cache_flag
+
+METHODS = ("gradient", "random", "cmaes")
+RANDOM_CHUNK = 256  # random search evaluates this many points per call
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of `python -m experiments.worst_case`."""
+    from wmrjax.scenario_space import SPACES
+    from wmrjax.worst_case import OBJECTIVES
+
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.worst_case",
+        description=__doc__.split("\n\n")[2],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    add = parser.add_argument
+    add("--gains", help="JSON file of the controller's parameters (default: its default_params())")
+    add("--controller", default="robust", help="controller name or FILE.py:CLASS")
+    add("--space", default="paper_box", choices=sorted(SPACES), help="the scenario box")
+    add("--objective", default="ise", choices=sorted(OBJECTIVES), help="what the attack raises")
+    add("--budget", type=int, default=2048, help="rollouts per method and seed")
+    add("--seeds", type=int, default=10, help="seeds 0 … n-1 (add --first-seed)")
+    add("--first-seed", type=int, default=0, help="the first seed")
+    add("--methods", default=",".join(METHODS), help="comma-separated subset of " + str(METHODS))
+    add("--restarts", type=int, default=4, help="gradient ascent: restarts, vmapped")
+    add("--lr", type=float, default=0.2, help="gradient ascent: Adam's step in box units")
+    add("--popsize", type=int, default=16, help="CMA-ES population")
+    add("--threshold", type=float, default=10.0, help="× the nominal value: a falsification")
+    add("--t-final", type=float, default=12.0, help="s, horizon")
+    add("--dt", type=float, default=1e-3, help="s, RK4 step")
+    add("--error-start", type=float, default=3.0, help="s, ISE counts from here")
+    add("--settle", type=float, default=10.0, help="s, max ‖e‖ counts from here")
+    add("--quick", action="store_true", help="2 seeds, budget 64, 4 s: a smoke test only")
+    add("--out", help="output directory (default ./wmrjax-runs/worst_case-<time>)")
+    add_compile_cache_flag(parser)
+    return parser
+
+
+def _settings(args, parser):
+    if args.quick:
+        args.seeds, args.budget, args.t_final, args.dt = 2, 64, 4.0, 5e-3
+        args.settle, args.error_start = min(args.settle, 3.0), min(args.error_start, 1.0)
+    methods = tuple(m for m in args.methods.split(",") if m)
+    if not methods or set(methods) - set(METHODS):
+        parser.error(f"--methods must be a comma-separated subset of {METHODS}, got {args.methods}")
+    for name in ("budget", "seeds", "restarts", "popsize"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if not (args.lr > 0 and args.threshold > 0 and args.dt > 0 and args.t_final > args.dt):
+        parser.error("--lr, --threshold and --dt must be > 0, and --t-final > --dt")
+    if not 0 <= args.error_start < args.t_final or not 0 <= args.settle < args.t_final:
+        parser.error("--error-start and --settle must lie in [0, --t-final)")
+    return methods
+
+
+def _controller(args, parser):
+    from wmrjax.registry import build_controller
+
+    try:
+        controller = build_controller(args.controller)
+        space = controller.space()
+        params = controller.default_params() if args.gains is None else space.load(args.gains)
+    except (OSError, ValueError) as exc:
+        parser.error(str(exc))
+    return controller, params, space
+
+
+def summarise(results: list, threshold: float, budget: int) -> dict:
+    """Over the seeds' `SearchResult`s: worst values, and rollouts to the threshold and
+    to a divergence (mean over the seeds that reached it, median with +inf for the rest)."""
+
+    def reach(values):
+        hit = [v for v in values if v is not None]
+        median = float(np.median([math.inf if v is None else v for v in values]))
+        return {
+            "per_seed": values,
+            "reached": len(hit),
+            "mean": float(np.mean(hit)) if hit else None,
+            "median": median if math.isfinite(median) else None,
+        }
+
+    worst = [float(r.values[r.worst()]) for r in results]
+    return {
+        "worst_per_seed": [w if math.isfinite(w) else "diverged" for w in worst],
+        "worst_healthy": max(float(np.max(r.values[~r.diverged], initial=0)) for r in results),
+        "diverged_on_seeds": int(sum(bool(r.diverged.any()) for r in results)),
+        "to_threshold": reach([r.rollouts_to(threshold) for r in results]),
+        "to_divergence": reach([r.rollouts_to(math.inf) for r in results]),
+        # of random search: an estimate of P(a uniform draw reaches the threshold)
+        "hit_fraction": float(np.mean(np.concatenate([r.values >= threshold for r in results]))),
+        "rollouts_per_seed": float(max(r.rollouts[-1] for r in results)),
+        "budget": budget,
+        "wall_s": float(sum(r.wall_s for r in results)),
+    }
+
+
+def _plot(path, nominal, worst, label: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    for i, channel in enumerate(("γ̇_R", "γ̇_L", "η̇")):
+        axes[0].plot(
+            nominal.t, nominal.slip[:, i], ls="--", color=f"C{i}", label=f"{channel} nominal"
+        )
+        axes[0].plot(worst.t, worst.slip[:, i], color=f"C{i}", label=f"{channel} worst")
+    axes[0].set(xlabel="t (s)", ylabel="slip (m/s)", title=f"slips: nominal and worst ({label})")
+    axes[0].legend(fontsize=7)
+    for traj, style, name in ((nominal, "--", "nominal"), (worst, "-", "worst")):
+        axes[1].plot(traj.point[:, 0], traj.point[:, 1], ls=style, label=f"P, {name}")
+        axes[2].semilogy(traj.t, np.linalg.norm(traj.error, axis=1) + 1e-9, ls=style, label=name)
+    axes[1].plot(worst.target[:, 0], worst.target[:, 1], color="k", lw=0.8, label="target")
+    axes[1].set(xlabel="x (m)", ylabel="y (m)", title="path", aspect="equal")
+    axes[1].legend(fontsize=7)
+    axes[2].set(xlabel="t (s)", ylabel="‖e‖ (m)", title="tracking error")
+    axes[2].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> dict:
+    """Run the falsification and write its outputs; returns what worst_case.json holds."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    methods = _settings(args, parser)
+    start_jax(args.compile_cache)
+    import jax
+    import optax
+
+    from tuning.outputs import write_json
+    from wmrjax import CostConfig, SaveAt, rollout
+    from wmrjax.scenario_space import SPACES
+    from wmrjax.worst_case import (
+        Attack,
+        ascent_step,
+        cmaes_search,
+        evaluator,
+        gradient_cost_ratio,
+        gradient_search,
+        random_search,
+    )
+
+    started = time.perf_counter()
+    controller, params, param_space = _controller(args, parser)
+    space = SPACES[args.space]()
+    cost = CostConfig(error_start=args.error_start, settle=args.settle)
+    attack = Attack(args.objective, controller, params, args.dt, args.t_final, cost)
+    evaluate = evaluator(attack, space)
+    optimizer = optax.adam(args.lr)
+    step = ascent_step(attack, space, optimizer)
+    nominal_value = float(evaluate(space.origin()[None])[0][0])
+    ratio = gradient_cost_ratio(
+        evaluate, step, optimizer, space, jax.random.PRNGKey(0), args.restarts
+    )
+    threshold = args.threshold * nominal_value
+    for n in (RANDOM_CHUNK, args.popsize):  # compiled before any search is timed
+        jax.block_until_ready(evaluate(space.sample(jax.random.PRNGKey(0), n)))
+    print(
+        f"{args.objective} at the nominal point: {nominal_value:.4g}; threshold {threshold:.4g}; "
+        f"a value-and-gradient costs {ratio:.2f} rollouts (measured)",
+        flush=True,
+    )
+    runs = {m: [] for m in methods}
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
+        key = jax.random.PRNGKey(seed)
+        for method in methods:
+            if method == "gradient":
+                result = gradient_search(
+                    step, optimizer, space, key, args.budget, args.restarts, ratio
+                )
+            elif method == "random":
+                result = random_search(evaluate, space, key, args.budget, RANDOM_CHUNK)
+            else:
+                result = cmaes_search(evaluate, space, seed, args.budget, args.popsize)
+            runs[method].append(result)
+            reach = result.rollouts_to(threshold)
+            print(
+                f"seed {seed} {method:8s} worst {result.values[result.worst()]:.4g}  "
+                f"to threshold {reach}  to divergence {result.rollouts_to(math.inf)}  "
+                f"({result.wall_s:.1f} s)",
+                flush=True,
+            )
+    summary = {m: summarise(r, threshold, args.budget) for m, r in runs.items()}
+    worst_method = max(runs, key=lambda m: max(r.values[r.worst()] for r in runs[m]))
+    worst_run = max(runs[worst_method], key=lambda r: r.values[r.worst()])
+    worst_theta = worst_run.thetas[worst_run.worst()]
+    out = output_dir(args.out, "worst_case")
+    space.params.save(space.params.to_params(worst_theta), out / "worst_theta.json")
+    record = SaveAt(steps=True)
+    options = dict(dt=args.dt, t_final=args.t_final, cost=cost, save=record)
+    nominal = rollout(controller, params, space.scenario(space.origin()), **options)
+    worst = rollout(controller, params, space.scenario(worst_theta), **options)
+    _plot(
+        out / "worst_case.png",
+        jax.tree.map(np.asarray, nominal),
+        jax.tree.map(np.asarray, worst),
+        worst_method,
+    )
+    result = {
+        "objective": args.objective,
+        "space": args.space,
+        "space_names": list(space.names()),
+        "box": [list(map(float, b)) for b in space.box()],
+        "controller": repr(controller),
+        "params": param_space.to_dict(params),
+        "nominal_value": nominal_value,
+        "threshold": threshold,
+        "threshold_factor": args.threshold,
+        "cost_ratio": ratio,
+        "settings": {k: v for k, v in vars(args).items() if k not in ("out",)},
+        "methods": summary,
+        "worst": {"method": worst_method, "value": float(worst_run.values[worst_run.worst()])},
+        "wall_time_s": time.perf_counter() - started,
+        "backend": jax.default_backend(),
+        "devices": jax.device_count(),
+    }
+    write_json(out / "worst_case.json", result)
+    for method, s in summary.items():
+        t, d = s["to_threshold"], s["to_divergence"]
+        print(
+            f"{method:8s} to {args.threshold:g}× nominal: median {t['median']}, mean {t['mean']} "
+            f"({t['reached']}/{args.seeds}); to divergence: median {d['median']} "
+            f"({d['reached']}/{args.seeds}); worst healthy {s['worst_healthy']:.4g}"
+        )
+    print(f"outputs: {out}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
