@@ -52,7 +52,12 @@ def build_parser() -> argparse.ArgumentParser:
     add("--first-seed", type=int, default=0, help="the first seed")
     add("--methods", default=",".join(METHODS), help="comma-separated subset of " + str(METHODS))
     add("--restarts", type=int, default=4, help="gradient ascent: restarts, vmapped")
-    add("--lr", type=float, default=0.2, help="gradient ascent: Adam's step in box units")
+    add(
+        "--lr",
+        type=float,
+        default=0.2,
+        help="gradient ascent: Adam's step, in each entry's units (m/s, rad/s, rad)",
+    )
     add("--popsize", type=int, default=16, help="CMA-ES population")
     add("--threshold", type=float, default=10.0, help="× the nominal value: a falsification")
     add("--t-final", type=float, default=12.0, help="s, horizon")
@@ -89,7 +94,7 @@ def _controller(args, parser):
         controller = build_controller(args.controller)
         space = controller.space()
         params = controller.default_params() if args.gains is None else space.load(args.gains)
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, ImportError, TypeError) as exc:
         parser.error(str(exc))
     return controller, params, space
 

@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from tuning import optimize
-from tuning.adversary import attack, attacked, slip_adversary, starting_points
+from tuning.adversary import (
+    attack,
+    attacked,
+    robust_weights,
+    slip_adversary,
+    starting_points,
+)
 from tuning.config import TuneConfig
 from tuning.objective import (
     Batch,
@@ -20,7 +26,8 @@ from tuning.objective import (
     normalised_terms,
     scenario_scores,
 )
-from wmrjax import CostConfig, Gains, gain_space, sample_scenarios
+from wmrjax import CostConfig, Gains, SampleRanges, gain_space, sample_scenarios
+from wmrjax.scenario import slip_at
 
 TINY = [  # a run of seconds: 2 scenarios a step, 2.5 s rollouts
     *("--batch-size", "2", "--pool-size", "4", "--heldout-size", "1"),
@@ -40,7 +47,7 @@ def test_adversarial_needs_the_gradient_tuner():
 def test_the_attack_raises_every_score_within_the_box():
     pool = sample_scenarios(jax.random.PRNGKey(0), 3)
     pool = pool._replace(slip=pool.slip._replace(t_on=jnp.full(3, 0.5)))  # on inside 3 s
-    adversary = slip_adversary(pool, steps=3, step_size=0.1)
+    adversary = slip_adversary(pool, SampleRanges(), steps=3, step_size=0.1)
     settings = RolloutSettings(dt=5e-3, t_final=3.0)
     cost = CostConfig(error_start=1.0, settle=2.0)
     objective = Objective(cost, settings, Weights(), Floors(), gain_space())
@@ -53,7 +60,7 @@ def test_the_attack_raises_every_score_within_the_box():
     def scores(points):
         costs = batch_costs(Gains.paper(), attacked(adversary, points, pool), cost, settings)
         terms = normalised_terms(costs, reference, settings.t_final, objective.floors)
-        return np.asarray(scenario_scores(terms, objective.weights))
+        return np.asarray(scenario_scores(terms, robust_weights(objective.weights)))
 
     low, high = adversary.space.box()
     assert np.all((moved >= low - 1e-12) & (moved <= high + 1e-12))
@@ -70,3 +77,15 @@ def test_a_tiny_adversarial_run_writes_its_result(tmp_path):
     run = result["methods"]["gradient"]
     assert run["rollouts"] == 2 * 2 * 4  # iterations × batch × (2 + ascent steps)
     assert np.isfinite(run["heldout_loss_after"])
+
+
+def test_the_attack_starts_at_the_drawn_scenarios():
+    pool = sample_scenarios(jax.random.PRNGKey(2), 16)
+    adversary = slip_adversary(pool, SampleRanges())
+    start = attacked(adversary, starting_points(adversary, pool), pool)
+    times = jnp.linspace(0.0, 20.0, 41)
+
+    def slips(batch):
+        return jax.vmap(lambda sc: jax.vmap(lambda t: slip_at(sc.slip, t)[0])(times))(batch)
+
+    np.testing.assert_allclose(slips(start), slips(pool), atol=1e-12)

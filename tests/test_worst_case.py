@@ -115,7 +115,7 @@ def test_a_divergence_is_the_worst_value():
     scenarios = jax.vmap(space.scenario)(thetas)
     far = scenarios._replace(pose0=scenarios.pose0.at[0, :2].set(jnp.array([4.0, -0.5])))
     costs = jax.vmap(lambda s: rollout(Robust(), Gains.paper(), s, cost=attack.cost, **SHORT))(far)
-    value, surrogate = attack_scores(costs, attack, attack.t_final)
+    value, surrogate = attack_scores(costs, attack)
     assert bool(costs.diverged[0]) and not bool(costs.diverged[1])
     assert value[0] == np.inf and np.isfinite(value[1])
     assert surrogate[0] > surrogate[1]  # the lost horizon is charged

@@ -118,10 +118,10 @@ class TuneConfig:
     robust: str = option(
         "none",
         "adversarial: each gradient step first moves every batch scenario's slips toward its "
-        "worst case in the box of experiments.worst_case --space paper_box (PGD, warm-started "
-        "from the scenario's last visit), then descends on the objective of the drawn "
-        "scenarios plus --adversary-share × the tracking and divergence terms of the attacked "
-        "ones (tuning.adversary)",
+        "worst case within the slip box of experiments.worst_case --space paper_box, widened to "
+        "hold the training distribution's slips (PGD, warm-started from the scenario's last "
+        "visit), then descends on the objective of the drawn scenarios plus --adversary-share × "
+        "the attacked ones' terms but torque (tuning.adversary)",
         choices=ROBUST,
     )
     adversary_steps: int = option(2, "--robust adversarial: ascent steps per training step")

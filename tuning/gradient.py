@@ -96,10 +96,10 @@ def gradient_method(
             moved = attack(theta, batch, points[batch.index], objective, adversary)
             points = points.at[batch.index].set(moved)
 
-            def loss(th, b):
+            def mixed(th, b):
                 return robust_loss(th, b, moved, objective, adversary)
 
-            value_and_grad = loss_and_grad(objective, grad_mode, loss)
+            value_and_grad = loss_and_grad(objective, grad_mode, mixed)
         (loss, (_, costs)), grad = value_and_grad(theta, batch)
         updates, opt_state = optimizer.update(grad, opt_state, theta)
         theta = optax.apply_updates(theta, updates)

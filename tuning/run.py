@@ -105,11 +105,12 @@ def average_start(iterations: int, fraction: float) -> int | None:
     return iterations - max(1, round(fraction * iterations)) + 1
 
 
-def _methods(config, objective, box, pool: Scenario):
+def _methods(config, objective, box, pool: Scenario, ranges: SampleRanges):
     adversary = points0 = None
     if config.robust == "adversarial":
         adversary = slip_adversary(
             pool,
+            ranges,
             steps=config.adversary_steps,
             step_size=config.adversary_step_size,
             share=config.adversary_share,
@@ -369,7 +370,7 @@ def tune(
     print(_format_baseline(fl_before, names, fl_gains), flush=True)
 
     histories, finals, bests = {}, {}, {}
-    for method, iterations in _methods(config, objective, box, pool):
+    for method, iterations in _methods(config, objective, box, pool, ranges):
         theta, history, best = run(
             method,
             theta0,

@@ -156,8 +156,7 @@ def _knot_profile(knots: Array, step: Array, t: Array) -> tuple[Array, Array]:
     u = position - index
     jump = knots[index + 1] - knots[index]
     vel = knots[index] + jump * u**2 * (3 - 2 * u)
-    inside = (t >= 0) & (t <= (knots.shape[0] - 1) * step)
-    acc = jnp.where(inside, jump * 6 * u * (1 - u) / step, 0.0)
+    acc = jump * 6 * u * (1 - u) / step  # 0 outside the knots, where u is 0 or 1
     return vel, acc
 
 

@@ -15,6 +15,7 @@ from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from wmrjax.robot import INERTIAL_FIELDS, RobotParams
@@ -46,13 +47,17 @@ class ScenarioSpace:
             raise ValueError(
                 f"no scenario leaves {unknown}{hint}; the template's leaves are {sorted(leaves)}"
             )
-        for name, domain in domains.items():
-            if not (math.isfinite(domain.low) and math.isfinite(domain.high)):
-                raise ValueError(f"the box of {name} must be finite, got {domain}")
         self.template = template
+        self.treedef = jax.tree.structure(template)
         default = {name: jnp.clip(leaves[name], d.low, d.high) for name, d in domains.items()}
         self.params = ParamSpace(default, dict(domains))
         self.size = self.params.size
+        low, high = self.box()
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+            raise ValueError(
+                f"every box must be finite in the search coordinates (a Positive needs low > 0), "
+                f"got {domains}"
+            )
 
     def names(self) -> tuple[str, ...]:
         """One name per entry of θ, e.g. "slip.amp1"."""
@@ -76,6 +81,10 @@ class ScenarioSpace:
         values = self.params.to_params(theta)
         base = self.template if base is None else base
         flat, treedef = jax.tree_util.tree_flatten_with_path(base)
+        if treedef != self.treedef:
+            raise ValueError(
+                "base must have the template's structure (e.g. knots, if the template has them)"
+            )
         leaves = [values.get(path_name(path), leaf) for path, leaf in flat]
         return treedef.unflatten(leaves)
 
@@ -103,14 +112,16 @@ SLIP_BOX = {
 def paper_box() -> ScenarioSpace:
     """The paper's scenario with its slips free as sinusoids (`SLIP_BOX`): every channel's
     amplitude |amp| ≤ 2 m/s, frequency 0.2–2 rad/s, phase in [-π, π], bias |bias| ≤
-    0.5 m/s (12 entries; the paper's own slips are inside). On at 2 s, never off."""
+    0.5 m/s (12 entries; the paper's own slips are inside, η̇'s frequency 0 moved to 0.2,
+    which its amplitude 0 makes the same slip). On at 2 s, never off."""
     return ScenarioSpace(paper_scenario(), SLIP_BOX)
 
 
 def knot_box(count: int = 13, step: float = 1.0, bound: float = 2.0) -> ScenarioSpace:
     """The paper's scenario with its sinusoidal slips replaced by `count` knots every
     `step` s per channel (default 13 over 12 s, 39 entries), each |value| ≤ bound m/s;
-    the template has no slip (all knots 0)."""
+    the template has no slip (all knots 0), so a threshold relative to it is one
+    relative to a slip-free run."""
     paper = paper_scenario()
     zero = jnp.zeros_like(paper.slip.bias)
     quiet = paper._replace(slip=paper.slip._replace(bias=zero, amp=zero))

@@ -55,7 +55,7 @@ class Attack(NamedTuple):
     saturation: Saturation = HardSaturation()
 
 
-def attack_scores(costs: Costs, attack: Attack, t_final: float) -> tuple[Array, Array]:
+def attack_scores(costs: Costs, attack: Attack) -> tuple[Array, Array]:
     """(value, surrogate) of each rollout's `Costs`: value = the metric, +inf where it
     diverged; surrogate = the metric (0 where undefined) + charge·(barrier + lost s)."""
     if attack.objective not in OBJECTIVES:
@@ -63,7 +63,7 @@ def attack_scores(costs: Costs, attack: Attack, t_final: float) -> tuple[Array, 
     field, charge = OBJECTIVES[attack.objective]
     metric = getattr(costs, field)
     defined = jnp.where(jnp.isfinite(metric), metric, 0.0)
-    surrogate = defined + charge * (costs.barrier + t_final - costs.t_end)
+    surrogate = defined + charge * (costs.barrier + attack.t_final - costs.t_end)
     value = jnp.where(costs.diverged, jnp.inf, metric)
     return value, surrogate
 
@@ -88,7 +88,7 @@ def evaluator(attack: Attack, space: ScenarioSpace):
     @jax.jit
     def evaluate(thetas):
         costs = _costs(attack, space, thetas)
-        return attack_scores(costs, attack, attack.t_final)[0], costs.diverged
+        return attack_scores(costs, attack)[0], costs.diverged
 
     return evaluate
 
@@ -100,7 +100,7 @@ def ascent_step(attack: Attack, space: ScenarioSpace, optimizer):
 
     def total(thetas):
         costs = _costs(attack, space, thetas)
-        value, surrogate = attack_scores(costs, attack, attack.t_final)
+        value, surrogate = attack_scores(costs, attack)
         return jnp.sum(surrogate), (value, costs.diverged)
 
     @jax.jit
@@ -133,8 +133,10 @@ class SearchResult(NamedTuple):
     wall_s: float
 
     def worst(self) -> int:
-        """Index of the worst point found: a divergence if any, else the largest value."""
-        return int(np.argmax(np.where(self.diverged, np.inf, self.values)))
+        """Index of the worst point found: a divergence if any, else the largest value
+        (a NaN counts as none)."""
+        values = np.where(np.isnan(self.values), -np.inf, self.values)
+        return int(np.argmax(np.where(self.diverged, np.inf, values)))
 
     def rollouts_to(self, threshold: float) -> float | None:
         """Rollouts spent when a value first reached threshold (inf: any divergence);
