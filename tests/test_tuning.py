@@ -490,6 +490,7 @@ def test_a_run_that_ends_worse_returns_the_initial_gains_and_exits_3(tmp_path):
     assert selection["final_heldout_loss"] > 2 * selection["initial_heldout_loss"]
     assert "tracking_error" in selection["final_worse_metrics"]
     assert Gains.load(tmp_path / "gains.json").to_dict() == result["initial_gains"]
+    assert Gains.load(tmp_path / "gains_final.json").to_dict() == selection["final_gains"]
     assert result["methods"]["gradient"]["heldout_loss_change"] == 0.0
 
 

@@ -45,7 +45,8 @@ files written to --out:
                            by path, e.g. lam1), held-out loss
   gains.json               the tuned parameters, by field (wmrjax.Gains.load reads the
                            robust controller's; ParamSpace.load any controller's);
-                           gains_cmaes.json as well with --method both
+                           gains_cmaes.json as well with --method both; after a
+                           fallback (below) gains_final.json: the tuner's own final ones
   checkpoint_<method>.pkl  the optimiser state, every --checkpoint-every iterations
   loss_curves.png, paper_tracking_<method>.png, metric_changes_<method>.png   unless --no-plots
 

@@ -420,9 +420,10 @@ def tune(
             "wall_time_s": histories[name][-1]["elapsed_s"],
             "skipped_updates": histories[name][-1]["skipped"],
         }
-        space.save(
-            params, out / ("gains.json" if name == _primary(finals) else f"gains_{name}.json")
-        )
+        stem = "gains" if name == _primary(finals) else f"gains_{name}"
+        space.save(params, out / f"{stem}.json")
+        if selection["fallback"]:  # the tuner's own final gains, for a user who wants them
+            space.save(space.to_params(final), out / f"{stem}_final.json")
         if config.plots:
             plot_paper_tracking(
                 out / f"paper_tracking_{name}.png",
