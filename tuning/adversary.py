@@ -52,7 +52,7 @@ class Adversary(NamedTuple):
     space: ScenarioSpace
     steps: int = 2
     step_size: float = 0.05
-    share: float = 0.5
+    share: float = 0.25
 
 
 def covering_box(ranges: SampleRanges) -> dict:

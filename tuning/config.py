@@ -129,7 +129,7 @@ class TuneConfig:
         0.05, "--robust adversarial: each ascent step, as a fraction of each entry's box width"
     )
     adversary_share: float = option(
-        0.5, "--robust adversarial: the weight of the attacked scenarios' terms, in [0, 1]"
+        0.25, "--robust adversarial: the weight of the attacked scenarios' terms, in [0, 1]"
     )
     weight_transient: float = _weight("transient")
     weight_tracking: float = _weight("tracking")
