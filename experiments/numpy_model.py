@@ -16,7 +16,10 @@ ZETA1_GUARD = 1e-3  # m, as in wmrjax.kinematic_law
 
 
 def scenario_arrays(scenario) -> dict:
-    """A `wmrjax.Scenario` batch (leading axis n) as a dict of float64 NumPy arrays."""
+    """A `wmrjax.Scenario` batch (leading axis n) as a dict of float64 NumPy arrays;
+    slip knots (`wmrjax.with_knots`) are not modelled here."""
+    if scenario.slip.knots is not None:
+        raise ValueError("the NumPy model has no slip knots; use a scenario without them")
     leaves = {
         "slip": scenario.slip._asdict(),
         "dist": scenario.disturbance._asdict(),
@@ -24,7 +27,12 @@ def scenario_arrays(scenario) -> dict:
         "robot": scenario.robot._asdict(),
         "est": scenario.estimate._asdict(),
     }
-    out = {f"{g}_{k}": np.asarray(v, float) for g, d in leaves.items() for k, v in d.items()}
+    out = {
+        f"{g}_{k}": np.asarray(v, float)
+        for g, d in leaves.items()
+        for k, v in d.items()
+        if v is not None  # the slip's knot fields
+    }
     out["pose0"] = np.asarray(scenario.pose0, float)
     return out
 
