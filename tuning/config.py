@@ -13,6 +13,7 @@ import types
 import typing
 
 from tuning.objective import STIFFNESS_UNDER_LIMIT, Weights
+from wmrjax.export import FORMATS
 from wmrjax.kinematic_law import KINEMATIC_LAWS
 from wmrjax.plants import PLANTS
 from wmrjax.robust import ADAPTATIONS
@@ -151,6 +152,30 @@ class TuneConfig:
     ranges: dict | None = option(
         None, "the scenario distribution: wmrjax.SampleRanges fields as [low, high]", cli=False
     )
+    scenario: str | None = option(
+        None,
+        "tune for one scenario: a JSON scenario file (wmrjax.scenario_file) or the "
+        "identified.json of python -m tuning.identify; the training pool and the held-out "
+        "draws are drawn around it, each identified leaf spread by --scenario-spread × its "
+        "standard error, and the held-out set is it and those draws, in place of the "
+        "distribution of ranges and the named scenarios",
+        default_text="none: the distribution of ranges",
+        metavar="FILE",
+    )
+    scenario_spread: float = option(
+        1.0, "--scenario: the standard deviation of the draws, in standard errors"
+    )
+    export: str | None = option(
+        None,
+        "also write the returned gains in these comma-separated formats: json, yaml, ros2 "
+        "(gains.yaml, gains_ros2.yaml: a ROS 2 parameter file with units in comments; "
+        "wmrjax.export)",
+        default_text="gains.json only",
+        metavar="FORMATS",
+    )
+    ros_node: str = option(
+        "wmrjax_controller", "--export ros2: the node whose ros__parameters hold the gains"
+    )
     t_final: float = option(20.0, "s; rollout horizon")
     dt: float = option(1e-3, "s; RK4 step")
     torque_limit: float | None = option(
@@ -286,6 +311,7 @@ NONNEGATIVE = (
     "checkpoint_every",
     "adversary_steps",
     "adversary_share",
+    "scenario_spread",
     *(name for name in FIELDS if name.startswith("weight_")),
 )
 
@@ -299,6 +325,12 @@ def _problem(config: "TuneConfig") -> str | None:
         if not (math.isfinite(value) and low_ok):
             bound = "> 0" if name in POSITIVE else ">= 0"
             return f"{flag(name)} must be finite and {bound}, got {value}"
+    if config.robust == "adversarial" and config.scenario is not None:
+        return "--robust adversarial searches the slips of --ranges' box: not with --scenario"
+    if config.export is not None:
+        unknown = sorted(set(config.export.split(",")) - set(FORMATS))
+        if unknown:
+            return f"--export takes a comma-separated list of {list(FORMATS)}, got {unknown}"
     if config.robust == "adversarial" and config.method != "gradient":
         return f"--robust adversarial needs --method gradient, got --method {config.method}"
     for name in (

@@ -49,11 +49,14 @@ from wmrjax import (
     Gains,
     SampleRanges,
     Scenario,
-    paper_scenario,
     sample_scenarios,
+    scenario_at,
+    stack_scenarios,
     torque_limited,
 )
 from wmrjax.devices import replicate
+from wmrjax.export import export_all
+from wmrjax.identify import draws_around, load_identified
 from wmrjax.plants import PLANTS, Plant
 from wmrjax.registry import build_controller
 from wmrjax.saturation import SATURATIONS, Saturation
@@ -205,12 +208,33 @@ def _best_heldout(history: list[dict]) -> float:
     return min(row["heldout_loss"] for row in history if "heldout_loss" in row)
 
 
-def _training_batches(config, ranges: SampleRanges, params0, objective: Objective):
-    """(train_batch, pool): train_batch(iteration) -> `Batch`, a draw without replacement
-    from the fixed `pool` of `pool_size` scenarios whose reference costs (at dt/4) are
-    computed once."""
+def scenario_sets(config, heldout_seed: int) -> tuple[list[str], Scenario, Scenario]:
+    """(held-out names, held-out batch, training pool) of a config, torque-limited as it
+    says: drawn from its ranges, the held-out set after the named scenarios; or, with
+    --scenario, drawn around that scenario (`wmrjax.identify.draws_around`), the held-out
+    set after it."""
+    pool_key, heldout_key = jax.random.PRNGKey(config.seed), jax.random.PRNGKey(heldout_seed)
+    if config.scenario is None:
+        ranges = SampleRanges(**{k: tuple(v) for k, v in config.ranges.items()})
+        names, heldout = heldout_set(heldout_seed, config.heldout_size, ranges)
+        pool = sample_scenarios(pool_key, config.pool_size, ranges)
+    else:
+        scenario, spread = load_identified(config.scenario)
+        pool = draws_around(scenario, spread, pool_key, config.pool_size, config.scenario_spread)
+        names, heldout = ["identified"], stack_scenarios([scenario])
+        if config.heldout_size:
+            drawn = draws_around(
+                scenario, spread, heldout_key, config.heldout_size, config.scenario_spread
+            )
+            heldout = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), heldout, drawn)
+            names += [f"drawn_{i}" for i in range(config.heldout_size)]
+    return names, limited(config, heldout), limited(config, pool)
+
+
+def _training_batches(config, pool: Scenario, params0, objective: Objective):
+    """train_batch(iteration) -> `Batch`, a draw without replacement from the fixed
+    `pool` of `pool_size` scenarios whose reference costs (at dt/4) are computed once."""
     key = jax.random.PRNGKey(config.seed)
-    pool = limited(config, sample_scenarios(key, config.pool_size, ranges))
     # params0 closed over (a compile-time constant): passed as an argument, as `costs_of`
     # does, it changes the last bits of the references, and the tuned gains with them
     cost, settings = objective.cost, reference_settings(objective.settings)
@@ -222,7 +246,7 @@ def _training_batches(config, ranges: SampleRanges, params0, objective: Objectiv
         index = index[: config.batch_size]
         return Batch(*jax.tree.map(lambda x: x[index], (pool, reference)), index)
 
-    return train_batch, pool
+    return train_batch
 
 
 def _format_report(report: dict, label: str) -> str:
@@ -346,12 +370,10 @@ def tune(
     theta0 = replicate(theta0 if box is None else jnp.clip(theta0, *box))  # compile once
     params0 = space.to_params(theta0)
     heldout_seed = config.seed + 1000 if config.heldout_seed is None else config.heldout_seed
-    ranges = SampleRanges(**{k: tuple(v) for k, v in config.ranges.items()})
-    names, heldout = heldout_set(heldout_seed, config.heldout_size, ranges)
-    heldout = limited(config, heldout)
+    names, heldout, pool = scenario_sets(config, heldout_seed)
     fine_settings = reference_settings(objective.settings)  # also the dt/4 check's step
     reference = costs_of(params0, heldout, objective, fine_settings)
-    train_batch, pool = _training_batches(config, ranges, params0, objective)
+    train_batch = _training_batches(config, pool, params0, objective)
 
     evaluations = {}  # theta bytes -> evaluation: the harness and the report ask for the same ones
 
@@ -370,6 +392,7 @@ def tune(
     print(_format_baseline(fl_before, names, fl_gains), flush=True)
 
     histories, finals, bests = {}, {}, {}
+    ranges = SampleRanges(**{k: tuple(v) for k, v in config.ranges.items()})
     for method, iterations in _methods(config, objective, box, pool, ranges):
         theta, history, best = run(
             method,
@@ -386,7 +409,7 @@ def tune(
         histories[method.name], finals[method.name], bests[method.name] = history, theta, best
 
     fine_before = user_metrics(reference)
-    paper = limited(config, paper_scenario())
+    paper = scenario_at(heldout, 0)  # the paper's, or --scenario's
     paper_before = paper_run(params0, paper, objective.settings) if config.plots else None
     results, warnings = {}, []
     for name, final in finals.items():
@@ -422,6 +445,11 @@ def tune(
         }
         stem = "gains" if name == _primary(finals) else f"gains_{name}"
         space.save(params, out / f"{stem}.json")
+        if config.export and stem == "gains":
+            header = f"tuned by wmrjax ({name}) on {time.strftime('%Y-%m-%d')}; {config.out}"
+            export_all(
+                space.to_dict(params), out, config.export, node=config.ros_node, header=header
+            )
         if selection["fallback"]:  # the tuner's own final gains, for a user who wants them
             space.save(space.to_params(final), out / f"{stem}_final.json")
         if config.plots:

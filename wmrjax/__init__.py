@@ -6,6 +6,8 @@ from wmrjax.costs import CostConfig, Costs
 from wmrjax.divergence import DivergenceLimits, Reason
 from wmrjax.feedback_linearization import FeedbackLinearization
 from wmrjax.gains import Gains, gain_space
+from wmrjax.identify import Identification, identify
+from wmrjax.logs import LogNoise, RobotLog, log_from_trajectory, read_bag, read_csv
 from wmrjax.metrics import Metrics, trajectory_metrics
 from wmrjax.plant import plant_rates
 from wmrjax.plants import LagrangianPlant, PaperPlant, Plant, plant_derivative
@@ -37,6 +39,7 @@ from wmrjax.scenario import (
     stack_scenarios,
     with_knots,
 )
+from wmrjax.scenario_file import load_scenario, save_scenario
 from wmrjax.scenario_space import ScenarioSpace
 from wmrjax.signals import Signals, TargetState, signals_at
 from wmrjax.space import ParamSpace, Positive, Real
@@ -51,7 +54,9 @@ __all__ = [
     "FeedbackLinearization",
     "Gains",
     "HardSaturation",
+    "Identification",
     "LagrangianPlant",
+    "LogNoise",
     "Metrics",
     "PaperPlant",
     "ParamSpace",
@@ -59,6 +64,7 @@ __all__ = [
     "Positive",
     "Real",
     "Reason",
+    "RobotLog",
     "RobotParams",
     "Robust",
     "SampleRanges",
@@ -79,15 +85,21 @@ __all__ = [
     "figure_eight",
     "gain_space",
     "heavier_robot",
+    "identify",
+    "load_scenario",
+    "log_from_trajectory",
     "mass_matrix",
     "nominal_scenario",
     "paper_scenario",
     "plant_derivative",
     "plant_rates",
+    "read_bag",
+    "read_csv",
     "register_controller",
     "rollout",
     "rollout_batch",
     "sample_scenarios",
+    "save_scenario",
     "scenario_at",
     "signals_at",
     "simulate",

@@ -1,0 +1,106 @@
+"""A real robot's loop from the command line: a bag in, identification, tuning for what was
+found, gains out in the robot's format, and the co-tuning experiment end to end."""
+
+import json
+
+import jax.numpy as jnp
+import pytest
+
+from tuning.config import TuneConfig
+from tuning.identify import main as identify_main
+from wmrjax import Gains, figure_eight, paper_scenario, simulate
+from wmrjax.export import load_exported
+from wmrjax.logs import log_from_trajectory, write_bag
+from wmrjax.scenario_file import save_scenario
+
+
+def test_identify_usage_errors_exit_2(tmp_path, capsys):
+    assert identify_main([str(tmp_path / "missing.csv"), "--out", str(tmp_path)]) == 2
+    assert "missing.csv" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "settings, message",
+    [
+        (dict(robust="adversarial", scenario="identified.json"), "not with --scenario"),
+        (dict(export="json,xml"), r"--export takes .* got \['xml'\]"),
+        (dict(scenario_spread=-1.0), "--scenario-spread must be finite and >= 0"),
+    ],
+)
+def test_tuner_checks_the_robot_loop_settings(settings, message):
+    with pytest.raises(ValueError, match=message):
+        TuneConfig(out="x", **settings).checked()
+
+
+@pytest.mark.slow
+def test_a_bag_is_identified_from_the_command_line(tmp_path):
+    paper = figure_eight(paper_scenario())
+    truth = paper._replace(robot=paper.robot.scaled_inertia(1.3))
+    log = log_from_trajectory(simulate(Gains.paper(), truth, dt=1e-3, t_final=6.0), seed=0)
+    write_bag(log, tmp_path / "run", version=2, storage="mcap")
+    zero3, zero2 = jnp.zeros(3), jnp.zeros(2)
+    base = paper._replace(
+        slip=paper.slip._replace(amp=zero3, bias=zero3),
+        disturbance=paper.disturbance._replace(amp=zero2, bias=zero2),
+    )
+    save_scenario(base, tmp_path / "base.json")
+    out = tmp_path / "id"
+    argv = [str(tmp_path / "run"), "--base", str(tmp_path / "base.json"), "--out", str(out)]
+    assert identify_main(argv) == 0
+    found = json.loads((out / "identified.json").read_text())
+    assert found["robot_stderr"]["m_g"] > 0 and found["robot_stderr"]["i_d"] is None
+    assert abs(found["robot"]["m_g"] - 13.0) <= 4 * found["robot_stderr"]["m_g"]
+    assert found["prediction"]["identified_m"] < found["prediction"]["base_m"] / 5
+    assert (out / "identification.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_the_tuner_tunes_for_an_identified_scenario_and_exports(tmp_path):
+    from tuning.run import controller_of, tune
+
+    identified = {
+        "scenario": json.loads(json.dumps(_scenario_dict())),
+        "spread": {"robot.m_g": {"kind": "Positive", "stderr": 0.5}},
+    }
+    (tmp_path / "identified.json").write_text(json.dumps(identified))
+    config = TuneConfig(
+        scenario=str(tmp_path / "identified.json"),
+        iterations=2,
+        batch_size=1,
+        pool_size=2,
+        heldout_size=1,
+        t_final=2.0,
+        error_start=1.0,
+        plots=False,
+        export="yaml,ros2",
+        ros_node="/robot/tracker",
+        out=str(tmp_path / "tune"),
+    )
+    result = tune(config, controller_of(config.checked()))
+    assert result["heldout_scenarios"] == ["identified", "drawn_0"]
+    gains = Gains.load(tmp_path / "tune" / "gains.json")
+    ros2 = (tmp_path / "tune" / "gains_ros2.yaml").read_text()
+    assert ros2.splitlines()[1] == "/robot/tracker:" and "ros__parameters:" in ros2
+    for name in ("gains_ros2.yaml", "gains.yaml"):
+        assert Gains.from_dict(load_exported(tmp_path / "tune" / name)).to_dict() == gains.to_dict()
+
+
+def _scenario_dict():
+    from wmrjax.scenario_file import scenario_to_dict
+
+    return scenario_to_dict(paper_scenario())
+
+
+@pytest.mark.slow
+def test_cotuning_runs_end_to_end(tmp_path):
+    from experiments.cotune import main
+
+    Gains.paper().save(tmp_path / "default.json")
+    argv = ["--deployments", "2", "--iterations", "1", "--t-final", "4", "--dt", "1e-3"]
+    argv += ["--default-gains", str(tmp_path / "default.json"), "--out", str(tmp_path / "co")]
+    result = main(argv)
+    assert [row["deployment"] for row in result["deployments"]] == [1, 2]
+    assert set(result["references"]) == {"Gains.paper()", "default tuner", "oracle"}
+    assert "identified_robot" in result["deployments"][0]
+    assert (tmp_path / "co" / "gains_ros2.yaml").exists()
+    assert (tmp_path / "co" / "cotune.png").stat().st_size > 0

@@ -1,0 +1,486 @@
+"""Identification: fit leaves of a scenario (the true robot, the slips, the disturbance)
+to a logged run, by least squares through the plant.
+
+The model replays the log open loop, driven by the logged torques (linear between
+samples). Open-loop replay drifts, so the log is cut into windows of `window` s, each
+started from a free state of its own (pose and wheel speeds: nuisance parameters), and
+integrated with RK4 (`substeps` per sample interval): a windowed output-error fit, the
+multiple-shooting form without continuity constraints. The residuals are predicted minus
+logged pose and wheel speeds at every sample, each over its noise's standard deviation
+(`wmrjax.logs.LogNoise`). scipy's trust-region least squares ("trf", bounded by the
+space's box) minimises them, with the Jacobian from JAX in forward mode (one window at a
+time, vmapped). Standard errors come from (JᵀJ)⁻¹ times the residual variance per degree
+of freedom, marginal over the window states; an entry in a direction that the log does
+not excite (JᵀJ singular there) gets an infinite one and is flagged not identifiable.
+
+What the plant's dynamics depend on, with the geometry (a, b, c, r) known: m_G (through
+B(v)'s coefficient m_G a r²/2b), I_G + 2 I_D and m_W r² + I_W (through M's entries).
+`ROBOT_LEAVES` fits m_G, I_G and I_W and holds I_D and m_W at the base scenario's: their
+shares of the two sums go to I_G and I_W.
+"""
+
+import dataclasses
+import json
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from wmrjax.integrators import rk4
+from wmrjax.logs import LogNoise, RobotLog
+from wmrjax.plants import PaperPlant, Plant
+from wmrjax.robot import RobotParams, _skew_gain, mass_entries
+from wmrjax.scenario import Scenario
+from wmrjax.scenario_file import load_scenario, scenario_to_dict
+from wmrjax.scenario_space import ScenarioSpace
+from wmrjax.signals import signals_at
+from wmrjax.space import Positive, Real, load_json, path_name
+
+ROBOT_LEAVES = ("robot.m_g", "robot.i_g", "robot.i_w")  # what the dynamics can tell apart
+SLIP_LEAVES = ("slip.amp", "slip.bias")  # linear in the slips: no local minima
+DISTURBANCE_LEAVES = ("disturbance.bias", "disturbance.amp")
+DEFAULT_LEAVES = ROBOT_LEAVES + SLIP_LEAVES + DISTURBANCE_LEAVES
+STATE = ("x", "y", "theta", "wheel_speed_r", "wheel_speed_l")  # residual channels
+SPEED_FLOOR = 0.1  # wheel-speed noise floor, as a fraction of the log's RMS wheel speed
+TORQUE_CURVATURE = 1.0  # N·m, the largest second difference of the logged torque a window keeps
+SINGULAR = 1e-10  # eigenvalue of the scaled JᵀJ, relative to its largest, counted as 0
+
+
+def default_domain(leaf: str, base: Scenario):
+    """The box an identified leaf may move in: a robot's masses and inertias 1/100 to
+    100 times the base's; slips ±10 m/s; disturbance ±100 N·m; frequencies 0–10 rad/s;
+    phases ±2π rad; the slip onset anywhere in 0–100 s."""
+    part, _, field = leaf.partition(".")
+    if part in ("robot", "estimate") and field in RobotParams._fields:
+        value = float(getattr(getattr(base, part), field))
+        return Positive(value / 100, value * 100)
+    boxes = {
+        "slip.amp": Real(-10.0, 10.0),
+        "slip.bias": Real(-10.0, 10.0),
+        "slip.knots": Real(-10.0, 10.0),
+        "slip.freq": Real(0.0, 10.0),
+        "slip.phase": Real(-2 * math.pi, 2 * math.pi),
+        "slip.t_on": Real(0.0, 100.0),
+        "disturbance.bias": Real(-100.0, 100.0),
+        "disturbance.amp": Real(-100.0, 100.0),
+        "disturbance.freq": Real(0.0, 10.0),
+        "disturbance.phase": Real(-2 * math.pi, 2 * math.pi),
+    }
+    if leaf not in boxes:
+        raise ValueError(
+            f"no default box for {leaf!r}; pass a wmrjax.ScenarioSpace, or one of "
+            f"robot.<field>, estimate.<field>, {sorted(boxes)}"
+        )
+    return boxes[leaf]
+
+
+def dynamics_of(robot: RobotParams) -> Array:
+    """(m11, m12, m_G a r²/2b) in kg·m²: M's entries and B(v)'s coefficient of (12)."""
+    m11, m12 = mass_entries(robot)
+    return jnp.stack([m11, m12, _skew_gain(robot)])
+
+
+DYNAMICS = ("m11", "m12", "coriolis")
+
+
+@dataclasses.dataclass(frozen=True)
+class Windows:
+    """A log cut into K windows of W samples, as the fit uses it.
+
+    t: (K, W) s; measured: (K, W, 5) pose and wheel speeds; sigma: (K, W, 5) their noise
+    standard deviations; torque: (K, W, 2) N·m; left_out: windows of the log not kept
+    (the samples past the last whole window are left out too).
+    """
+
+    t: np.ndarray
+    measured: np.ndarray
+    sigma: np.ndarray
+    torque: np.ndarray
+    left_out: int
+
+    @classmethod
+    def of(
+        cls, log: RobotLog, window: float, noise: LogNoise, torque_curvature: float = math.inf
+    ) -> "Windows":
+        """The windows of `log` whose torques' second difference stays within
+        `torque_curvature` N·m (the linear interpolation between samples is then close
+        to the torque that was applied)."""
+        step = float(np.median(np.diff(log.t)))
+        width = int(round(window / step))
+        count = len(log.t) // width
+        if width < 2 or count < 1:
+            raise ValueError(
+                f"window {window} s holds {width} samples of {step:g} s and the log "
+                f"{len(log.t)}: need at least 2 per window and one window"
+            )
+        measured = np.concatenate([log.pose, log.wheel_speed], axis=1)
+        speed_floor = SPEED_FLOOR * float(np.sqrt(np.mean(log.wheel_speed**2)))
+        speed_sigma = noise.wheel_speed_rel * np.maximum(np.abs(log.wheel_speed), speed_floor)
+        pose_sigma = np.broadcast_to(
+            [noise.pose_m, noise.pose_m, noise.heading_rad], (len(log.t), 3)
+        )
+        sigma = np.concatenate([pose_sigma, speed_sigma], axis=1)
+        if not np.all(sigma > 0):
+            raise ValueError(f"every noise level must be > 0 to weigh the residuals, got {noise}")
+        used = count * width
+
+        curvature = np.zeros(len(log.t))
+        curvature[1:-1] = np.abs(np.diff(log.torque, n=2, axis=0)).max(axis=1)
+        keep = curvature[:used].reshape(count, width).max(axis=1) <= torque_curvature
+        if not keep.any():
+            raise ValueError(
+                f"every window's torque has a second difference above torque_curvature "
+                f"{torque_curvature} N·m: the log does not resolve its torques"
+            )
+
+        def cut(x):
+            return np.asarray(x[:used], dtype=float).reshape(count, width, *x.shape[1:])[keep]
+
+        return cls(cut(log.t), cut(measured), cut(sigma), cut(log.torque), int(count - keep.sum()))
+
+
+def replay(scenario: Scenario, plant: Plant, state0: Array, t: Array, torque: Array, substeps: int):
+    """States (W, 5) (pose, wheel speeds) at the times t (W,) s, from state0 (5,) at t[0],
+    open loop under the torques (W, 2) N·m (linear between samples), RK4 with `substeps`
+    steps per sample interval."""
+
+    def field(node, y, _):
+        time_, tau = node
+        pose_dot, accel = plant(signals_at(scenario, time_), y[:3], y[3:], tau, scenario.robot)
+        return jnp.concatenate([pose_dot, accel]), None
+
+    def interval(y, inputs):
+        t0, t1, tau0, tau1 = inputs
+        h = (t1 - t0) / substeps
+
+        def node(fraction):
+            return t0 + fraction * (t1 - t0), tau0 + fraction * (tau1 - tau0)
+
+        for m in range(substeps):
+            nodes = tuple(node((m + f) / substeps) for f in (0.0, 0.5, 1.0))
+            y, _ = rk4(field, h)(t0, y, None, nodes)
+        return y, y
+
+    inputs = (t[:-1], t[1:], torque[:-1], torque[1:])
+    _, states = jax.lax.scan(interval, state0, inputs)
+    return jnp.concatenate([state0[None], states])
+
+
+@dataclasses.dataclass
+class Identification:
+    """What `identify` found.
+
+    space: the `ScenarioSpace` fitted; scenario: the base with the fitted leaves;
+    names, estimate, stderr: per entry of the space (natural units; stderr inf where
+    not identifiable); identifiable: (size,) bool; dynamics, dynamics_stderr: (3,)
+    kg·m², `DYNAMICS` of the fitted robot; residual_rms: per channel of `STATE` in its
+    units (m, rad, rad/s); residual_rms_sigma: the same over its noise level (≈ 1 for a
+    model that explains the log); replay_t, replay: (K·W,) s and (K·W, 5), the windows'
+    predictions; measured: the log's samples at those times; windows (fitted),
+    windows_left_out (`Windows`), samples,
+    evaluations: counts; wall_s: s; solver: scipy's message.
+    """
+
+    space: ScenarioSpace
+    scenario: Scenario
+    names: tuple
+    estimate: np.ndarray
+    stderr: np.ndarray
+    identifiable: np.ndarray
+    dynamics: np.ndarray
+    dynamics_stderr: np.ndarray
+    residual_rms: np.ndarray
+    residual_rms_sigma: np.ndarray
+    replay_t: np.ndarray
+    replay: np.ndarray
+    measured: np.ndarray
+    windows: int
+    windows_left_out: int
+    samples: int
+    evaluations: int
+    wall_s: float
+    solver: str
+
+    def leaf_stderr(self) -> dict[str, np.ndarray]:
+        """Standard errors by leaf path, shaped as the leaf (natural units)."""
+        params, out, offset = self.space.params, {}, 0
+        for name, shape in zip(params.leaf_names, params.shapes, strict=True):
+            count = int(np.prod(shape))
+            out[name] = self.stderr[offset : offset + count].reshape(shape)
+            offset += count
+        return out
+
+    def robot_stderr(self) -> dict[str, float | None]:
+        """The true robot's standard errors by `RobotParams` field; None: not fitted or
+        not identifiable."""
+        leaves = self.leaf_stderr()
+        return {f: _finite(leaves.get(f"robot.{f}")) for f in RobotParams._fields}
+
+    def to_dict(self) -> dict:
+        """What identified.json holds: the true robot as `robot` (SI units) with
+        `robot_stderr`, `dynamics` with theirs, the slips and disturbance found, every
+        fitted entry, the spread by leaf that the tuner draws from (`spread`), the
+        residuals and the counts; `scenario` is the whole scenario found."""
+        found = scenario_to_dict(self.scenario)
+        spread = {
+            name: {"kind": type(domain).__name__, "stderr": _finite(value)}
+            for (name, value), domain in zip(
+                self.leaf_stderr().items(), self.space.params.domains, strict=True
+            )
+        }
+        return {
+            "robot": found["robot"],
+            "robot_stderr": self.robot_stderr(),
+            "dynamics": dict(zip(DYNAMICS, self.dynamics.tolist(), strict=True)),
+            "dynamics_stderr": dict(zip(DYNAMICS, self.dynamics_stderr.tolist(), strict=True)),
+            "slip": found["slip"],
+            "disturbance": found["disturbance"],
+            "fitted": [
+                {"name": n, "estimate": float(e), "stderr": _finite(s), "identifiable": bool(i)}
+                for n, e, s, i in zip(
+                    self.names, self.estimate, self.stderr, self.identifiable, strict=True
+                )
+            ],
+            "spread": spread,
+            "residual_rms": dict(zip(STATE, self.residual_rms.tolist(), strict=True)),
+            "residual_rms_over_noise": dict(
+                zip(STATE, self.residual_rms_sigma.tolist(), strict=True)
+            ),
+            "windows": self.windows,
+            "windows_left_out": self.windows_left_out,
+            "samples": self.samples,
+            "evaluations": self.evaluations,
+            "wall_time_s": self.wall_s,
+            "solver": self.solver,
+            "scenario": found,
+        }
+
+
+def natural(space: ScenarioSpace, theta: Array) -> Array:
+    """The entries of θ in natural units (size,), in the order of `space.names()`."""
+    return jnp.concatenate([jnp.ravel(x) for x in jax.tree.leaves(space.params.to_params(theta))])
+
+
+def _finite(value):
+    """A standard error as JSON: a number or list of numbers, None where not finite."""
+    if value is None:
+        return None
+    array = np.asarray(value, dtype=float)
+    listed = np.where(np.isfinite(array), array, np.nan).tolist()
+    if array.ndim == 0:
+        return None if math.isnan(listed) else listed
+    return json.loads(json.dumps(listed).replace("NaN", "null"))
+
+
+def load_identified(path) -> tuple[Scenario, dict]:
+    """(scenario, spread) of an identified.json; a plain scenario file (`save_scenario`)
+    gives an empty spread."""
+    data = load_json(path, lambda d: d)
+    spread = data.get("spread", {}) if isinstance(data, dict) else {}
+    return load_scenario(path), spread
+
+
+def draws_around(scenario: Scenario, spread: dict, key: Array, n: int, widen: float = 1.0):
+    """n scenarios (a batch) around `scenario`: each leaf of `spread` drawn with standard
+    deviation widen × its standard error (log-normal for a `Positive` leaf, so that it stays
+    positive; an entry without one is kept), every other leaf as in `scenario`."""
+    if n < 1 or not widen >= 0:
+        raise ValueError(f"need n >= 1 and widen >= 0, got n={n}, widen={widen}")
+    batch = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *jnp.shape(x))), scenario)
+    flat, treedef = jax.tree_util.tree_flatten_with_path(batch)
+    keys = dict(zip(sorted(spread), jax.random.split(key, max(len(spread), 1)), strict=False))
+    leaves = []
+    for path, leaf in flat:
+        name = path_name(path)
+        if name not in spread:
+            leaves.append(leaf)
+            continue
+        stderr = np.asarray(
+            [np.nan if x is None else x for x in np.ravel(spread[name]["stderr"])], dtype=float
+        ).reshape(np.shape(leaf)[1:])
+        stderr = jnp.broadcast_to(jnp.asarray(np.nan_to_num(stderr, nan=0.0)) * widen, leaf.shape)
+        noise = jax.random.normal(keys[name], jnp.shape(leaf), leaf.dtype)
+        if spread[name]["kind"] == "Positive":
+            leaves.append(leaf * jnp.exp(stderr / leaf * noise))
+        else:
+            leaves.append(leaf + stderr * noise)
+    return treedef.unflatten(leaves)
+
+
+def prediction_error(
+    scenario: Scenario,
+    log: RobotLog,
+    *,
+    plant: Plant = PaperPlant(),
+    horizon: float = 2.0,
+    substeps: int = 2,
+    torque_curvature: float = TORQUE_CURVATURE,
+) -> float:
+    """m, RMS position error of open-loop predictions over `horizon` s: the log cut into
+    segments of that length (those whose torque the samples resolve, as in `Windows`),
+    each replayed from its first logged state under the logged torques."""
+    segments = Windows.of(log, horizon, LogNoise(), torque_curvature)
+    predict = jax.jit(jax.vmap(lambda x0, t, tau: replay(scenario, plant, x0, t, tau, substeps)))
+    states = np.asarray(
+        predict(
+            jnp.asarray(segments.measured[:, 0]),
+            jnp.asarray(segments.t),
+            jnp.asarray(segments.torque),
+        )
+    )
+    error = states[..., :2] - segments.measured[..., :2]
+    return float(np.sqrt(np.mean(np.sum(error**2, axis=-1))))
+
+
+def _space_of(leaves, base: Scenario) -> ScenarioSpace:
+    if isinstance(leaves, ScenarioSpace):
+        return leaves
+    return ScenarioSpace(base, {leaf: default_domain(leaf, base) for leaf in leaves})
+
+
+def identify(
+    log: RobotLog,
+    base: Scenario,
+    leaves=DEFAULT_LEAVES,
+    *,
+    plant: Plant = PaperPlant(),
+    noise: LogNoise = LogNoise(),
+    window: float = 0.5,
+    substeps: int = 2,
+    torque_curvature: float = TORQUE_CURVATURE,
+    max_evaluations: int = 100,
+) -> Identification:
+    """Fit `leaves` of `base` to `log` (see the module docstring).
+
+    base: a single `Scenario`, the model before identification (its fitted leaves the
+    starting point; its target and controller model are not used); leaves: leaf paths
+    (boxes from `default_domain`) or a `ScenarioSpace` over base; plant: the model's
+    dynamics; noise: the log's noise levels, which weigh the residuals; window: s, the
+    length of each free-start window; substeps: RK4 steps per sample interval;
+    torque_curvature: N·m, windows whose logged torque has a larger second difference
+    are left out (fast torques that the log's samples do not resolve, e.g. a transient);
+    max_evaluations: of the residuals, for scipy.
+    """
+    import scipy.optimize  # here: `import wmrjax` need not load it
+
+    started = time.perf_counter()
+    if substeps < 1:
+        raise ValueError(f"substeps must be >= 1, got {substeps}")
+    space = _space_of(leaves, base)
+    data = Windows.of(log, window, noise, torque_curvature)
+    count, width = data.t.shape
+    size = space.size
+    t, torque = jnp.asarray(data.t), jnp.asarray(data.torque)
+    measured, sigma = jnp.asarray(data.measured), jnp.asarray(data.sigma)
+
+    def window_residual(state0, theta, t, torque, measured, sigma):
+        states = replay(space.scenario(theta), plant, state0, t, torque, substeps)
+        return ((states - measured) / sigma).ravel()
+
+    every = jax.vmap(window_residual, in_axes=(0, None, 0, 0, 0, 0))
+    jacobians = jax.vmap(jax.jacfwd(window_residual, argnums=(0, 1)), in_axes=(0, None, 0, 0, 0, 0))
+
+    @jax.jit
+    def residuals(z):
+        theta, states = z[:size], z[size:].reshape(count, 5)
+        return every(states, theta, t, torque, measured, sigma).ravel()
+
+    @jax.jit
+    def blocks(z):
+        theta, states = z[:size], z[size:].reshape(count, 5)
+        return jacobians(states, theta, t, torque, measured, sigma)
+
+    def jacobian(z):
+        by_state, by_theta = (np.asarray(b) for b in blocks(jnp.asarray(z)))
+        rows = width * 5
+        full = np.zeros((count * rows, size + 5 * count))
+        full[:, :size] = by_theta.reshape(count * rows, size)
+        for k in range(count):
+            full[k * rows : (k + 1) * rows, size + 5 * k : size + 5 * (k + 1)] = by_state[k]
+        return full
+
+    low, high = (np.asarray(b) for b in space.box())
+    z0 = np.concatenate([np.asarray(space.origin()), data.measured[:, 0].ravel()])
+    # entries the log does not move at the start (e.g. the amplitude of a slip whose
+    # sinusoid is sin(0)) stay at the base's value: not identifiable
+    free = np.linalg.norm(jacobian(z0), axis=0) > 0
+    free[size:] = True
+
+    def full(z_free):
+        z = z0.copy()
+        z[free] = z_free
+        return z
+
+    fit = scipy.optimize.least_squares(
+        lambda zf: np.asarray(residuals(jnp.asarray(full(zf)))),
+        z0[free],
+        jac=lambda zf: jacobian(full(zf))[:, free],
+        bounds=(
+            np.concatenate([low, -np.inf * np.ones(5 * count)])[free],
+            np.concatenate([high, np.inf * np.ones(5 * count)])[free],
+        ),
+        method="trf",
+        x_scale="jac",
+        max_nfev=max_evaluations,
+    )
+    z = full(fit.x)
+    theta = jnp.asarray(z[:size])
+    covariance = np.zeros((len(z), len(z)))
+    covariance[np.ix_(free, free)], identifiable = _covariance(jacobian(z)[:, free], fit.fun)
+    identifiable = np.where(free, _scatter(identifiable, free), False)
+    cov_theta = covariance[:size, :size]
+    to_natural = np.asarray(jax.jacfwd(lambda th: natural(space, th))(theta))
+    stderr = np.sqrt(np.maximum(np.diag(to_natural @ cov_theta @ to_natural.T), 0.0))
+    stderr = np.where(identifiable[:size], stderr, np.inf)
+    scenario = space.scenario(theta)
+    dynamics = np.asarray(jax.jacfwd(lambda th: dynamics_of(space.scenario(th).robot))(theta))
+    dynamics_cov = dynamics @ cov_theta @ dynamics.T
+    weighted = np.asarray(residuals(jnp.asarray(z))).reshape(count, width, 5)
+    replayed = data.measured + weighted * data.sigma
+    error = (replayed - data.measured).reshape(-1, 5)
+    return Identification(
+        space=space,
+        scenario=scenario,
+        names=space.names(),
+        estimate=np.asarray(natural(space, theta)),
+        stderr=stderr,
+        identifiable=identifiable[:size],
+        dynamics=np.asarray(dynamics_of(scenario.robot)),
+        dynamics_stderr=np.sqrt(np.maximum(np.diag(dynamics_cov), 0.0)),
+        residual_rms=np.sqrt(np.mean(error**2, axis=0)),
+        residual_rms_sigma=np.sqrt(np.mean((error / data.sigma.reshape(-1, 5)) ** 2, axis=0)),
+        replay_t=data.t.ravel(),
+        replay=replayed.reshape(-1, 5),
+        measured=data.measured.reshape(-1, 5),
+        windows=count,
+        windows_left_out=data.left_out,
+        samples=count * width,
+        evaluations=int(fit.nfev),
+        wall_s=time.perf_counter() - started,
+        solver=str(fit.message),
+    )
+
+
+def _scatter(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    out = np.zeros(mask.shape, values.dtype)
+    out[mask] = values
+    return out
+
+
+def _covariance(jacobian: np.ndarray, residual: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(covariance of the fitted vector, identifiable per entry) from the Jacobian at
+    the optimum: (JᵀJ)⁻¹ · ‖r‖²/(m - n), by eigenvectors of the column-scaled JᵀJ; an
+    entry with weight on a (numerically) null direction is not identifiable."""
+    m, n = jacobian.shape
+    scale = np.linalg.norm(jacobian, axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    scaled = jacobian / scale
+    values, vectors = np.linalg.eigh(scaled.T @ scaled)
+    null = values <= SINGULAR * values.max()
+    identifiable = ~np.any(np.abs(vectors[:, null]) > 1e-6, axis=1)
+    inverse = (vectors[:, ~null] / values[~null]) @ vectors[:, ~null].T
+    variance = float(residual @ residual) / max(m - n, 1)
+    return inverse / np.outer(scale, scale) * variance, identifiable
