@@ -8,7 +8,8 @@ outside the sinusoid family; seeded, --slip-seed), the paper's disturbance and t
 and a controller model at 80 % of the nominal robot. It runs at --dt (default 0.25 ms,
 a converged step). Each deployment runs the current gains on it, logs the run at 100 Hz
 with `wmrjax.logs.LogNoise()` (1 cm, 0.01 rad, 1 %, 0.01 N·m), identifies it
-(`wmrjax.identify`: m_G, I_G, I_W, a 41-knot slip profile, the disturbance's bias and
+(`wmrjax.identify`: m_G, I_G, I_W, a 21-knot slip profile on the same grid, the
+disturbance's bias and
 amplitude, with the Lagrangian plant as the model), and re-tunes from the deployed gains
 for what was found (`tuning.run.tune` with --scenario). Deployment 1 runs Gains.paper().
 
@@ -35,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of `python -m experiments.cotune`."""
     parser = argparse.ArgumentParser(
         prog="python -m experiments.cotune",
-        description=__doc__.split("\n\n")[1],
+        description=__doc__.split("\n\n")[2],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add = parser.add_argument
@@ -46,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     add("--t-final", type=float, default=20.0, help="s, every rollout's horizon")
     add("--dt", type=float, default=2.5e-4, help="s, the real robot's RK4 step")
     add("--slip-seed", type=int, default=3, help="seed of the real robot's slip knots")
-    add("--default-gains", help="gains.json of a default tuner run (default: run it here)")
+    add("--default-gains", help="gains.json of a default tuner run; none: run one here")
     add("--out", help="output directory (default ./wmrjax-runs/cotune-<time>)")
     add_compile_cache_flag(parser)
     return parser
@@ -57,8 +58,8 @@ def real_robot(seed: int):
     import jax
     import jax.numpy as jnp
 
-    from tuning.identify import guess_scenario
     from wmrjax import paper_scenario, with_knots
+    from wmrjax.identify import guess_scenario
 
     paper = paper_scenario()
     low = jax.random.uniform(jax.random.PRNGKey(seed), (KNOT_COUNT, 3), minval=-1.0, maxval=1.0)
@@ -107,9 +108,8 @@ def retune(scenario_file: Path, gains_file: Path | None, iterations: int, out: P
 
 def identified(log, out: Path):
     """Identify the log into out/identified.json; returns the file."""
-    from tuning.identify import guess_scenario, knotted
     from tuning.outputs import write_json
-    from wmrjax.identify import DISTURBANCE_LEAVES, ROBOT_LEAVES, identify
+    from wmrjax.identify import DISTURBANCE_LEAVES, ROBOT_LEAVES, guess_scenario, identify, knotted
     from wmrjax.plants import LagrangianPlant
 
     base = knotted(guess_scenario(), log, FIT_KNOTS, FIT_STEP)

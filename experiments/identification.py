@@ -7,7 +7,7 @@ paper's slips and disturbance, tracking the figure-eight target (`wmrjax.figure_
 turning excites B(v)) with Gains.paper() for 20 s at 1 ms. Each seed logs that run at
 100 Hz with `wmrjax.logs.LogNoise()` (1 cm, 0.01 rad, 1 % wheel speeds, torques to
 0.01 N·m) and identifies it from the model before identification (the nominal robot, no
-slip or disturbance known; `tuning.identify.guess_scenario`). Reports per quantity the
+slip or disturbance known; `wmrjax.identify.guess_scenario`). Reports per quantity the
 truth, the mean estimate and standard error, the largest relative error, and the seeds
 whose ±1.96 standard errors cover the truth; and the RMS position error of 2 s open-loop
 predictions by the model before and after, and by the nominal robot given the true slips
@@ -27,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of `python -m experiments.identification`."""
     parser = argparse.ArgumentParser(
         prog="python -m experiments.identification",
-        description=__doc__.split("\n\n")[1],
+        description=__doc__.split("\n\n")[2],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add = parser.add_argument
@@ -67,10 +67,9 @@ def main(argv=None) -> dict:
     start_jax(args.compile_cache)
     import numpy as np
 
-    from tuning.identify import guess_scenario
     from tuning.outputs import write_json
     from wmrjax import Gains, figure_eight, paper_scenario, simulate
-    from wmrjax.identify import DYNAMICS, identify, prediction_error
+    from wmrjax.identify import DYNAMICS, guess_scenario, identify, prediction_error
     from wmrjax.logs import log_from_trajectory
     from wmrjax.plants import PLANTS
 
@@ -113,14 +112,17 @@ def main(argv=None) -> dict:
     for name, value in expected.items():
         est, err = np.array(estimates[name]), np.array(errors[name])
         relative = np.abs(est - value) / abs(value) if value else np.full(len(est), np.nan)
+        identifiable = bool(np.all(np.isfinite(err)))
         table[name] = {
             "truth": value,
             "estimate_mean": float(est.mean()),
-            "stderr_mean": float(err.mean()),
+            "stderr_mean": float(err.mean()) if identifiable else None,
             "max_relative_error": float(np.max(relative)) if value else None,
             "max_abs_error": float(np.max(np.abs(est - value))),
-            "seeds_covered": int(np.sum(np.abs(est - value) <= COVER * err)),
-            "identifiable": bool(np.all(np.isfinite(err))),
+            "seeds_covered": int(np.sum(np.abs(est - value) <= COVER * err))
+            if identifiable
+            else None,
+            "identifiable": identifiable,
         }
     mean_prediction = {k: float(np.mean([p[k] for p in predictions])) for k in predictions[0]}
     result = {
@@ -144,10 +146,16 @@ def main(argv=None) -> dict:
             if row["max_relative_error"] is None
             else f"{100 * row['max_relative_error']:.2f} %"
         )
-        stderr = f"{row['stderr_mean']:9.3g}" if row["identifiable"] else "      inf"
+        if row["identifiable"]:
+            stderr, covered = (
+                f"{row['stderr_mean']:9.3g}",
+                f"{row['seeds_covered']:>4d}/{args.seeds}",
+            )
+        else:
+            stderr, covered = "      inf", "     n/a"
         print(
             f"{name:20s} {row['truth']:10.5g} {row['estimate_mean']:10.5g} {stderr} "
-            f"{rel:>11s} {row['seeds_covered']:>4d}/{args.seeds}"
+            f"{rel:>11s} {covered}"
         )
     print(
         "2 s prediction, RMS position error (m): "

@@ -12,9 +12,11 @@ from wmrjax import Gains, PaperPlant, figure_eight, paper_scenario, simulate
 from wmrjax.identify import (
     DYNAMICS,
     Windows,
+    _covariance,
     default_domain,
     draws_around,
     dynamics_of,
+    guess_scenario,
     identify,
     load_identified,
     prediction_error,
@@ -24,12 +26,7 @@ from wmrjax.logs import LogNoise, log_from_trajectory
 
 
 def _guess():
-    paper = figure_eight(paper_scenario())  # turning excites B(v)
-    zero3, zero2 = jnp.zeros(3), jnp.zeros(2)
-    return paper._replace(
-        slip=paper.slip._replace(amp=zero3, bias=zero3),
-        disturbance=paper.disturbance._replace(amp=zero2, bias=zero2),
-    )
+    return figure_eight(guess_scenario())  # turning excites B(v)
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +73,7 @@ def test_the_dynamics_and_the_excited_slips_are_found(fit, truth):
 def test_an_entry_the_log_cannot_see_is_flagged(fit):
     estimate, stderr, identifiable = _entry(fit, "slip.amp3")  # η̇'s sinusoid is sin(0)
     assert not identifiable and stderr == np.inf and estimate == 0.0
-    assert fit.robot_stderr()["m_w"] is None and fit.robot_stderr()["m_g"] > 0
+    assert fit.robot_stderr()["m_g"] > 0 and fit.converged and not fit.at_bound.any()
 
 
 def test_identified_json_round_trips_for_the_tuner(fit, tmp_path):
@@ -113,7 +110,7 @@ def test_draws_around_spread_by_the_standard_errors(fit):
 
 
 def test_bad_settings_are_named(log):
-    with pytest.raises(ValueError, match="at least 2 per window"):
+    with pytest.raises(ValueError, match="at least 2 samples per window"):
         Windows.of(log, 0.01, LogNoise())
     with pytest.raises(ValueError, match="does not resolve its torques"):
         Windows.of(log, 0.5, LogNoise(), torque_curvature=-1.0)
@@ -121,6 +118,19 @@ def test_bad_settings_are_named(log):
         Windows.of(log, 0.5, LogNoise(pose_m=0.0))
     with pytest.raises(ValueError, match="no default box for 'target.p0'"):
         default_domain("target.p0", paper_scenario())
+
+
+def test_the_covariance_is_that_of_linear_least_squares():
+    rng = np.random.default_rng(0)
+    jacobian = rng.standard_normal((200, 3)) * np.array([[1.0, 100.0, 0.01]])
+    residual = rng.standard_normal(200)
+    covariance, identifiable = _covariance(jacobian, residual)
+    expected = np.linalg.inv(jacobian.T @ jacobian) * (residual @ residual) / (200 - 3)
+    np.testing.assert_allclose(covariance, expected, rtol=1e-10)
+    assert identifiable.all()
+    collinear = np.column_stack([jacobian, 2 * jacobian[:, 0]])  # one direction unseen
+    _, identifiable = _covariance(collinear, residual)
+    np.testing.assert_array_equal(identifiable, [False, True, True, False])
 
 
 def test_replay_works_under_jit_vmap_and_grad(log, truth):

@@ -3,13 +3,13 @@ found, gains out in the robot's format, and the co-tuning experiment end to end.
 
 import json
 
-import jax.numpy as jnp
 import pytest
 
 from tuning.config import TuneConfig
 from tuning.identify import main as identify_main
 from wmrjax import Gains, figure_eight, paper_scenario, simulate
 from wmrjax.export import load_exported
+from wmrjax.identify import guess_scenario
 from wmrjax.logs import log_from_trajectory, write_bag
 from wmrjax.scenario_file import save_scenario
 
@@ -17,6 +17,23 @@ from wmrjax.scenario_file import save_scenario
 def test_identify_usage_errors_exit_2(tmp_path, capsys):
     assert identify_main([str(tmp_path / "missing.csv"), "--out", str(tmp_path)]) == 2
     assert "missing.csv" in capsys.readouterr().err
+    (tmp_path / "notes.txt").write_text("not a log")
+    assert identify_main([str(tmp_path / "notes.txt"), "--out", str(tmp_path)]) == 2
+    assert "not a ROS 1 .bag or a ROS 2 bag" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (["--knots", "1"], "at least 2 knots"),
+        (["--knot-step", "0.5"], "--knot-step needs --knots"),
+        (["--knots", "5", "--params", "robot.m_g"], "--params needs slip.knots"),
+    ],
+)
+def test_identify_refuses_inconsistent_options(tmp_path, capsys, options, message):
+    with pytest.raises(SystemExit) as exit_:
+        identify_main(["log.csv", *options])
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -38,12 +55,7 @@ def test_a_bag_is_identified_from_the_command_line(tmp_path):
     truth = paper._replace(robot=paper.robot.scaled_inertia(1.3))
     log = log_from_trajectory(simulate(Gains.paper(), truth, dt=1e-3, t_final=6.0), seed=0)
     write_bag(log, tmp_path / "run", version=2, storage="mcap")
-    zero3, zero2 = jnp.zeros(3), jnp.zeros(2)
-    base = paper._replace(
-        slip=paper.slip._replace(amp=zero3, bias=zero3),
-        disturbance=paper.disturbance._replace(amp=zero2, bias=zero2),
-    )
-    save_scenario(base, tmp_path / "base.json")
+    save_scenario(figure_eight(guess_scenario()), tmp_path / "base.json")
     out = tmp_path / "id"
     argv = [str(tmp_path / "run"), "--base", str(tmp_path / "base.json"), "--out", str(out)]
     assert identify_main(argv) == 0

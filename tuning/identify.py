@@ -21,7 +21,6 @@ import sys
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from tuning.outputs import write_json
@@ -33,31 +32,22 @@ from wmrjax.identify import (
     STATE,
     TORQUE_CURVATURE,
     Identification,
+    guess_scenario,
     identify,
+    knotted,
     prediction_error,
 )
 from wmrjax.logs import LogNoise, RobotLog, read_bag, read_csv
 from wmrjax.plants import PLANTS
-from wmrjax.scenario import Scenario, paper_scenario, with_knots
 from wmrjax.scenario_file import load_scenario
 
+PREDICTION_HORIZON = 2.0  # s, of the open-loop predictions reported
 LOG_HELP = """\
 the log (docs/robot.md): a CSV file with a header naming at least
 t,x,y,theta,wheel_speed_r,wheel_speed_l,torque_r,torque_l (s, m, m, rad, rad/s, rad/s, N·m,
 N·m; the pose of the axle midpoint from motion capture or localisation, not odometry), or a
 ROS bag (a ROS 2 bag directory, .db3 or .mcap, or a ROS 1 .bag) with nav_msgs/Odometry or
 geometry_msgs/PoseStamped and sensor_msgs/JointState"""
-
-
-def guess_scenario() -> Scenario:
-    """The model before identification: the paper's robot, target, slip frequencies and
-    onset, with no slip or disturbance known (their amplitudes and biases 0)."""
-    paper = paper_scenario()
-    zero3, zero2 = jnp.zeros(3), jnp.zeros(2)
-    return paper._replace(
-        slip=paper.slip._replace(amp=zero3, bias=zero3),
-        disturbance=paper.disturbance._replace(amp=zero2, bias=zero2),
-    )
 
 
 def read_log(path: str, args) -> RobotLog:
@@ -71,15 +61,6 @@ def read_log(path: str, args) -> RobotLog:
         right_joint=args.right_joint,
         left_joint=args.left_joint,
     )
-
-
-def knotted(base: Scenario, log: RobotLog, count: int, step: float | None) -> Scenario:
-    """base with its sinusoidal slips off and `count` knots (0) over the log instead."""
-    duration = float(log.t[-1] - log.t[0])
-    step = duration / (count - 1) if step is None else step
-    zero = jnp.zeros(3)
-    quiet = base._replace(slip=base.slip._replace(amp=zero, bias=zero))
-    return with_knots(quiet, count, step)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -176,7 +157,14 @@ def _table(fit: Identification) -> str:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.knots is not None and args.knots < 2:
+        parser.error(f"--knots needs at least 2 knots, got {args.knots}")
+    if args.knot_step is not None and args.knots is None:
+        parser.error("--knot-step needs --knots")
+    if args.knots and args.params and "slip.knots" not in args.params.split(","):
+        parser.error("--knots replaces the slip sinusoids by knots: --params needs slip.knots")
     jax.config.update("jax_enable_x64", True)
     if args.compile_cache:
         enable_compile_cache()
@@ -209,11 +197,17 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     options = dict(plant=plant, substeps=args.substeps, torque_curvature=args.torque_curvature)
-    prediction = {
-        "horizon_s": 2.0,
-        "base_m": prediction_error(base, log, **options),
-        "identified_m": prediction_error(fit.scenario, log, **options),
-    }
+    try:
+        prediction = {
+            "horizon_s": PREDICTION_HORIZON,
+            "base_m": prediction_error(base, log, horizon=PREDICTION_HORIZON, **options),
+            "identified_m": prediction_error(
+                fit.scenario, log, horizon=PREDICTION_HORIZON, **options
+            ),
+        }
+    except ValueError as exc:  # a log too short, or too fast, for 2 s segments
+        print(f"no {PREDICTION_HORIZON} s prediction errors: {exc}", file=sys.stderr)
+        prediction = None
     out.mkdir(parents=True, exist_ok=True)
     result = {**fit.to_dict(), "prediction": prediction, "log": str(args.log), "plant": args.plant}
     write_json(out / "identified.json", result)
@@ -225,10 +219,16 @@ def main(argv=None) -> int:
         f"{fit.evaluations} evaluations, {fit.wall_s:.1f} s: {fit.solver}"
     )
     print("residual RMS / noise: " + json.dumps(result["residual_rms_over_noise"]))
-    print(
-        f"2 s open-loop prediction, RMS position error: base {prediction['base_m']:.4f} m, "
-        f"identified {prediction['identified_m']:.4f} m"
-    )
+    if prediction:
+        print(
+            f"2 s open-loop prediction, RMS position error: base {prediction['base_m']:.4f} m, "
+            f"identified {prediction['identified_m']:.4f} m"
+        )
+    if not fit.converged:
+        print("WARNING: the solver stopped at --max-evaluations: not converged", file=sys.stderr)
+    if fit.at_bound.any():
+        bounded = [n for n, b in zip(fit.names, fit.at_bound, strict=True) if b]
+        print(f"WARNING: on their box, standard errors do not hold: {bounded}", file=sys.stderr)
     print(f"wrote {out / 'identified.json'}")
     return 0
 

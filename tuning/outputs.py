@@ -45,7 +45,9 @@ def plot_losses(path: Path, histories: dict[str, list[dict]]) -> None:
     plt.close(fig)
 
 
-def plot_paper_tracking(path: Path, before, after) -> None:
+def plot_paper_tracking(
+    path: Path, before, after, title: str = "paper scenario (Section 4)"
+) -> None:
     """Paths of the target D and of the tracked point P (the axle midpoint M faint),
     and ‖e‖ = ‖ζ - (c, 0)‖ over time, before and after tuning."""
     fig, (ax_xy, ax_e) = plt.subplots(1, 2, figsize=(11, 4))
@@ -70,7 +72,7 @@ def plot_paper_tracking(path: Path, before, after) -> None:
     ax_e.legend()
     for ax in (ax_xy, ax_e):
         ax.grid(alpha=0.3)
-    fig.suptitle("paper scenario (Section 4), robust controller")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -47,6 +47,7 @@ from wmrjax import (
     CostConfig,
     FeedbackLinearization,
     Gains,
+    Robust,
     SampleRanges,
     Scenario,
     sample_scenarios,
@@ -447,8 +448,14 @@ def tune(
         space.save(params, out / f"{stem}.json")
         if config.export and stem == "gains":
             header = f"tuned by wmrjax ({name}) on {time.strftime('%Y-%m-%d')}; {config.out}"
+            units = None if isinstance(controller, Robust) else {}  # Gains' units: robust only
             export_all(
-                space.to_dict(params), out, config.export, node=config.ros_node, header=header
+                space.to_dict(params),
+                out,
+                config.export,
+                node=config.ros_node,
+                header=header,
+                comments=units,
             )
         if selection["fallback"]:  # the tuner's own final gains, for a user who wants them
             space.save(space.to_params(final), out / f"{stem}_final.json")
@@ -457,6 +464,7 @@ def tune(
                 out / f"paper_tracking_{name}.png",
                 paper_before,
                 paper_run(params, paper, objective.settings),
+                "paper scenario (Section 4)" if config.scenario is None else config.scenario,
             )
             plot_metric_changes(out / f"metric_changes_{name}.png", fine_report, METRICS)
         print(

@@ -20,7 +20,6 @@ shares of the two sums go to I_G and I_W.
 """
 
 import dataclasses
-import json
 import math
 import time
 
@@ -33,7 +32,7 @@ from wmrjax.integrators import rk4
 from wmrjax.logs import LogNoise, RobotLog
 from wmrjax.plants import PaperPlant, Plant
 from wmrjax.robot import RobotParams, _skew_gain, mass_entries
-from wmrjax.scenario import Scenario
+from wmrjax.scenario import Scenario, paper_scenario, with_knots
 from wmrjax.scenario_file import load_scenario, scenario_to_dict
 from wmrjax.scenario_space import ScenarioSpace
 from wmrjax.signals import signals_at
@@ -47,6 +46,26 @@ STATE = ("x", "y", "theta", "wheel_speed_r", "wheel_speed_l")  # residual channe
 SPEED_FLOOR = 0.1  # wheel-speed noise floor, as a fraction of the log's RMS wheel speed
 TORQUE_CURVATURE = 1.0  # N·m, the largest second difference of the logged torque a window keeps
 SINGULAR = 1e-10  # eigenvalue of the scaled JᵀJ, relative to its largest, counted as 0
+
+
+def guess_scenario() -> Scenario:
+    """The model before identification: the paper's robot, target, slip frequencies and
+    onset, with no slip or disturbance known (their amplitudes and biases 0)."""
+    paper = paper_scenario()
+    zero3, zero2 = jnp.zeros(3), jnp.zeros(2)
+    return paper._replace(
+        slip=paper.slip._replace(amp=zero3, bias=zero3),
+        disturbance=paper.disturbance._replace(amp=zero2, bias=zero2),
+    )
+
+
+def knotted(base: Scenario, log: RobotLog, count: int, step: float | None) -> Scenario:
+    """base with its sinusoidal slips off and `count` knots (0) over the log instead."""
+    duration = float(log.t[-1] - log.t[0])
+    step = duration / (count - 1) if step is None else step
+    zero = jnp.zeros(3)
+    quiet = base._replace(slip=base.slip._replace(amp=zero, bias=zero))
+    return with_knots(quiet, count, step)
 
 
 def default_domain(leaf: str, base: Scenario):
@@ -90,9 +109,10 @@ DYNAMICS = ("m11", "m12", "coriolis")
 class Windows:
     """A log cut into K windows of W samples, as the fit uses it.
 
-    t: (K, W) s; measured: (K, W, 5) pose and wheel speeds; sigma: (K, W, 5) their noise
-    standard deviations; torque: (K, W, 2) N·m; left_out: windows of the log not kept
-    (the samples past the last whole window are left out too).
+    t: (K, W) s from the log's first sample (the scenario's t = 0); measured: (K, W, 5)
+    pose and wheel speeds; sigma: (K, W, 5) their noise standard deviations; torque:
+    (K, W, 2) N·m; left_out: windows of the log not kept (the samples past the last
+    whole window are left out too).
     """
 
     t: np.ndarray
@@ -108,16 +128,18 @@ class Windows:
         """The windows of `log` whose torques' second difference stays within
         `torque_curvature` N·m (the linear interpolation between samples is then close
         to the torque that was applied)."""
-        step = float(np.median(np.diff(log.t)))
+        step = log.sample_step
         width = int(round(window / step))
-        count = len(log.t) // width
-        if width < 2 or count < 1:
+        if width < 2 or len(log.t) < width:
             raise ValueError(
-                f"window {window} s holds {width} samples of {step:g} s and the log "
-                f"{len(log.t)}: need at least 2 per window and one window"
+                f"a window of {window} s holds {width} samples of {step:g} s, and the log "
+                f"{len(log.t)}: need at least 2 samples per window and one window"
             )
+        count = len(log.t) // width
         measured = np.concatenate([log.pose, log.wheel_speed], axis=1)
         speed_floor = SPEED_FLOOR * float(np.sqrt(np.mean(log.wheel_speed**2)))
+        if speed_floor == 0:
+            raise ValueError("the log's wheel speeds are all 0: the robot never moved")
         speed_sigma = noise.wheel_speed_rel * np.maximum(np.abs(log.wheel_speed), speed_floor)
         pose_sigma = np.broadcast_to(
             [noise.pose_m, noise.pose_m, noise.heading_rad], (len(log.t), 3)
@@ -139,7 +161,8 @@ class Windows:
         def cut(x):
             return np.asarray(x[:used], dtype=float).reshape(count, width, *x.shape[1:])[keep]
 
-        return cls(cut(log.t), cut(measured), cut(sigma), cut(log.torque), int(count - keep.sum()))
+        times = log.t - log.t[0]  # the scenario's t = 0 is the log's first sample
+        return cls(cut(times), cut(measured), cut(sigma), cut(log.torque), int(count - keep.sum()))
 
 
 def replay(scenario: Scenario, plant: Plant, state0: Array, t: Array, torque: Array, substeps: int):
@@ -180,8 +203,11 @@ class Identification:
     units (m, rad, rad/s); residual_rms_sigma: the same over its noise level (≈ 1 for a
     model that explains the log); replay_t, replay: (K·W,) s and (K·W, 5), the windows'
     predictions; measured: the log's samples at those times; windows (fitted),
-    windows_left_out (`Windows`), samples,
-    evaluations: counts; wall_s: s; solver: scipy's message.
+    windows_left_out (`Windows`), samples, evaluations: counts; wall_s: s; converged:
+    whether the solver met a tolerance (not its evaluation limit); at_bound: (size,) bool,
+    entries on their box (their standard errors do not hold there); solver: scipy's
+    message. dynamics_stderr is inf where the dynamics depend on an entry that is not
+    identifiable, NaN where they depend on no fitted entry.
     """
 
     space: ScenarioSpace
@@ -202,6 +228,8 @@ class Identification:
     samples: int
     evaluations: int
     wall_s: float
+    converged: bool
+    at_bound: np.ndarray
     solver: str
 
     def leaf_stderr(self) -> dict[str, np.ndarray]:
@@ -235,13 +263,26 @@ class Identification:
             "robot": found["robot"],
             "robot_stderr": self.robot_stderr(),
             "dynamics": dict(zip(DYNAMICS, self.dynamics.tolist(), strict=True)),
-            "dynamics_stderr": dict(zip(DYNAMICS, self.dynamics_stderr.tolist(), strict=True)),
+            "dynamics_stderr": dict(
+                zip(DYNAMICS, (_finite(x) for x in self.dynamics_stderr), strict=True)
+            ),
             "slip": found["slip"],
             "disturbance": found["disturbance"],
             "fitted": [
-                {"name": n, "estimate": float(e), "stderr": _finite(s), "identifiable": bool(i)}
-                for n, e, s, i in zip(
-                    self.names, self.estimate, self.stderr, self.identifiable, strict=True
+                {
+                    "name": n,
+                    "estimate": float(e),
+                    "stderr": _finite(s),
+                    "identifiable": bool(i),
+                    "at_bound": bool(b),
+                }
+                for n, e, s, i, b in zip(
+                    self.names,
+                    self.estimate,
+                    self.stderr,
+                    self.identifiable,
+                    self.at_bound,
+                    strict=True,
                 )
             ],
             "spread": spread,
@@ -253,6 +294,7 @@ class Identification:
             "windows_left_out": self.windows_left_out,
             "samples": self.samples,
             "evaluations": self.evaluations,
+            "converged": self.converged,
             "wall_time_s": self.wall_s,
             "solver": self.solver,
             "scenario": found,
@@ -265,14 +307,15 @@ def natural(space: ScenarioSpace, theta: Array) -> Array:
 
 
 def _finite(value):
-    """A standard error as JSON: a number or list of numbers, None where not finite."""
+    """A standard error as JSON: a number or nested lists of numbers, None where not
+    finite (not identifiable, or not fitted)."""
     if value is None:
         return None
-    array = np.asarray(value, dtype=float)
-    listed = np.where(np.isfinite(array), array, np.nan).tolist()
-    if array.ndim == 0:
-        return None if math.isnan(listed) else listed
-    return json.loads(json.dumps(listed).replace("NaN", "null"))
+
+    def entry(x):
+        return [entry(y) for y in x] if isinstance(x, list) else (x if math.isfinite(x) else None)
+
+    return entry(np.asarray(value, dtype=float).tolist())
 
 
 def load_identified(path) -> tuple[Scenario, dict]:
@@ -369,12 +412,13 @@ def identify(
     started = time.perf_counter()
     if substeps < 1:
         raise ValueError(f"substeps must be >= 1, got {substeps}")
+    if jnp.result_type(float) != jnp.float64:
+        raise ValueError("identify needs float64: jax.config.update('jax_enable_x64', True)")
     space = _space_of(leaves, base)
     data = Windows.of(log, window, noise, torque_curvature)
     count, width = data.t.shape
     size = space.size
-    t, torque = jnp.asarray(data.t), jnp.asarray(data.torque)
-    measured, sigma = jnp.asarray(data.measured), jnp.asarray(data.sigma)
+    arrays = tuple(jnp.asarray(a) for a in (data.t, data.torque, data.measured, data.sigma))
 
     def window_residual(state0, theta, t, torque, measured, sigma):
         states = replay(space.scenario(theta), plant, state0, t, torque, substeps)
@@ -382,19 +426,15 @@ def identify(
 
     every = jax.vmap(window_residual, in_axes=(0, None, 0, 0, 0, 0))
     jacobians = jax.vmap(jax.jacfwd(window_residual, argnums=(0, 1)), in_axes=(0, None, 0, 0, 0, 0))
+    # the log is an argument, not a constant: the same program for every log of its shape
+    residual_fn = jax.jit(lambda z, *a: every(z[size:].reshape(count, 5), z[:size], *a).ravel())
+    blocks_fn = jax.jit(lambda z, *a: jacobians(z[size:].reshape(count, 5), z[:size], *a))
 
-    @jax.jit
     def residuals(z):
-        theta, states = z[:size], z[size:].reshape(count, 5)
-        return every(states, theta, t, torque, measured, sigma).ravel()
-
-    @jax.jit
-    def blocks(z):
-        theta, states = z[:size], z[size:].reshape(count, 5)
-        return jacobians(states, theta, t, torque, measured, sigma)
+        return np.asarray(residual_fn(jnp.asarray(z), *arrays))
 
     def jacobian(z):
-        by_state, by_theta = (np.asarray(b) for b in blocks(jnp.asarray(z)))
+        by_state, by_theta = (np.asarray(b) for b in blocks_fn(jnp.asarray(z), *arrays))
         rows = width * 5
         full = np.zeros((count * rows, size + 5 * count))
         full[:, :size] = by_theta.reshape(count * rows, size)
@@ -404,10 +444,17 @@ def identify(
 
     low, high = (np.asarray(b) for b in space.box())
     z0 = np.concatenate([np.asarray(space.origin()), data.measured[:, 0].ravel()])
-    # entries the log does not move at the start (e.g. the amplitude of a slip whose
-    # sinusoid is sin(0)) stay at the base's value: not identifiable
-    free = np.linalg.norm(jacobian(z0), axis=0) > 0
+    # entries that no nearby point lets the log see (the amplitude of a slip whose
+    # sinusoid is sin(0), an onset with a hard step) stay at the base's value
+    probe = z0.copy()
+    nudge = 1e-3 * np.random.default_rng(0).standard_normal(size)
+    probe[:size] = np.clip(z0[:size] + nudge, low, high)
+    free = np.linalg.norm(jacobian(probe), axis=0) > 0
     free[size:] = True
+    bounds = (
+        np.concatenate([low, np.full(5 * count, -np.inf)]),
+        np.concatenate([high, np.full(5 * count, np.inf)]),
+    )
 
     def full(z_free):
         z = z0.copy()
@@ -415,13 +462,10 @@ def identify(
         return z
 
     fit = scipy.optimize.least_squares(
-        lambda zf: np.asarray(residuals(jnp.asarray(full(zf)))),
+        lambda zf: residuals(full(zf)),
         z0[free],
         jac=lambda zf: jacobian(full(zf))[:, free],
-        bounds=(
-            np.concatenate([low, -np.inf * np.ones(5 * count)])[free],
-            np.concatenate([high, np.inf * np.ones(5 * count)])[free],
-        ),
+        bounds=(bounds[0][free], bounds[1][free]),
         method="trf",
         x_scale="jac",
         max_nfev=max_evaluations,
@@ -429,18 +473,24 @@ def identify(
     z = full(fit.x)
     theta = jnp.asarray(z[:size])
     covariance = np.zeros((len(z), len(z)))
-    covariance[np.ix_(free, free)], identifiable = _covariance(jacobian(z)[:, free], fit.fun)
-    identifiable = np.where(free, _scatter(identifiable, free), False)
+    covariance[np.ix_(free, free)], seen = _covariance(jacobian(z)[:, free], fit.fun)
+    identifiable = _scatter(seen, free)[:size]
     cov_theta = covariance[:size, :size]
     to_natural = np.asarray(jax.jacfwd(lambda th: natural(space, th))(theta))
     stderr = np.sqrt(np.maximum(np.diag(to_natural @ cov_theta @ to_natural.T), 0.0))
-    stderr = np.where(identifiable[:size], stderr, np.inf)
+    stderr = np.where(identifiable, stderr, np.inf)
     scenario = space.scenario(theta)
-    dynamics = np.asarray(jax.jacfwd(lambda th: dynamics_of(space.scenario(th).robot))(theta))
-    dynamics_cov = dynamics @ cov_theta @ dynamics.T
-    weighted = np.asarray(residuals(jnp.asarray(z))).reshape(count, width, 5)
-    replayed = data.measured + weighted * data.sigma
-    error = (replayed - data.measured).reshape(-1, 5)
+    dynamics_jacobian = np.asarray(
+        jax.jacfwd(lambda th: dynamics_of(space.scenario(th).robot))(theta)
+    )
+    dynamics_stderr = np.sqrt(
+        np.maximum(np.diag(dynamics_jacobian @ cov_theta @ dynamics_jacobian.T), 0.0)
+    )
+    moved = dynamics_jacobian != 0
+    dynamics_stderr = np.where(np.any(moved & ~identifiable, axis=1), np.inf, dynamics_stderr)
+    dynamics_stderr = np.where(np.any(moved & identifiable, axis=1), dynamics_stderr, np.nan)
+    weighted = residuals(z).reshape(count, width, 5)
+    error = (weighted * data.sigma).reshape(-1, 5)
     return Identification(
         space=space,
         scenario=scenario,
@@ -449,17 +499,21 @@ def identify(
         stderr=stderr,
         identifiable=identifiable[:size],
         dynamics=np.asarray(dynamics_of(scenario.robot)),
-        dynamics_stderr=np.sqrt(np.maximum(np.diag(dynamics_cov), 0.0)),
+        dynamics_stderr=dynamics_stderr,
         residual_rms=np.sqrt(np.mean(error**2, axis=0)),
         residual_rms_sigma=np.sqrt(np.mean((error / data.sigma.reshape(-1, 5)) ** 2, axis=0)),
         replay_t=data.t.ravel(),
-        replay=replayed.reshape(-1, 5),
+        replay=(data.measured + weighted * data.sigma).reshape(-1, 5),
         measured=data.measured.reshape(-1, 5),
         windows=count,
         windows_left_out=data.left_out,
         samples=count * width,
         evaluations=int(fit.nfev),
         wall_s=time.perf_counter() - started,
+        converged=bool(fit.status > 0),
+        at_bound=(fit.active_mask != 0)
+        if size == 0
+        else _scatter(fit.active_mask != 0, free)[:size],
         solver=str(fit.message),
     )
 

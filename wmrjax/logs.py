@@ -240,11 +240,18 @@ def read_bag(
     measured from the first of them. No target is read (target None).
     """
     _need_rosbags()
-    from rosbags.highlevel import AnyReader
+    from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.typesys import Stores, get_typestore
 
     # the default typestore only serves ROS 2 bags that carry no message definitions
-    with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+    try:
+        reader = AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        reader.open()
+    except AnyReaderError as exc:
+        raise ValueError(
+            f"{path}: not a ROS 1 .bag or a ROS 2 bag that rosbags reads ({exc})"
+        ) from None
+    try:
         topics = {connection.topic: connection.msgtype for connection in reader.connections}
         pose_topic = _pick_topic(topics, pose_topic, POSE_TYPES, "pose_topic")
         joint_topic = _pick_topic(topics, joint_topic, (JOINT_STATE,), "joint_topic")
@@ -260,6 +267,8 @@ def read_bag(
                 joint_ns.append(_stamp_ns(msg.header))
                 speeds.append(speed)
                 torques.append(torque)
+    finally:
+        reader.close()
     if len(joint_ns) < 2:
         raise ValueError(f"{joint_topic}: {len(joint_ns)} JointState messages; need >= 2")
     pose_ns, poses = _by_stamp(pose_ns, poses)

@@ -2,7 +2,7 @@
 
 The format is the scenario's own nesting, {"slip": {"bias": [...], ...}, "disturbance":
 {...}, "target": {...}, "pose0": [...], "robot": {"m_g": ..., ...}, "estimate": {...}},
-with +inf written as the string "inf" (JSON has no infinity) and absent knots as null.
+with ±inf written as the strings "inf" and "-inf" (JSON has no infinity) and absent knots as null.
 """
 
 import json
@@ -29,7 +29,7 @@ def _plain(value):
         return None
 
     def entry(x):
-        return x if isinstance(x, list) else ("inf" if x == math.inf else x)
+        return x if isinstance(x, list) or math.isfinite(x) else str(x)  # "inf", "-inf"
 
     listed = np.asarray(value, dtype=float).tolist()
     if not isinstance(listed, list):
