@@ -34,6 +34,7 @@ def _fl_with_lam1(lam1, cost=w.CostConfig()):
     return w.tracking_cost(gains, w.paper_scenario(), cost, controller="fl", t_final=4.0)
 
 
+@pytest.mark.slow
 def test_divergence_time_is_placed_between_steps_and_differentiable():
     c = _fl_with_lam1(2.0)
     assert int(c.reason) == w.Reason.SINGULAR

@@ -106,6 +106,7 @@ def test_slip_drift_grows_as_the_limit_falls_and_ignores_a_backward_push():
     assert forward == 0.0 and heading > 0.0
 
 
+@pytest.mark.slow
 def test_torque_limits_quick_rows_and_drift_bound(tmp_path):
     w.Gains.paper().save(tmp_path / "tuned.json")
     argv = ["--quick", "--limits", "20", "--tuned", f"20={tmp_path / 'tuned.json'}"]

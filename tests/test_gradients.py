@@ -38,6 +38,7 @@ def _check_against_finite_differences(t_final):
     return rel.max()
 
 
+@pytest.mark.slow
 def test_gradient_matches_finite_differences_short_horizon():
     # 4 s covers the transient, the slip onset at 2 s and the adaptation of both gains
     _check_against_finite_differences(4.0)
@@ -70,6 +71,7 @@ def test_paper_layers_reproduce_the_measured_run():
     assert float(costs.rms_torque) == pytest.approx(38.0, abs=1.0)
 
 
+@pytest.mark.slow
 def test_paper_layers_give_finite_gradients_that_differ_from_the_smooth_ones():
     sc, gains = w.paper_scenario(), w.Gains.paper()._replace(varsigma=0.1, kappa=1.0)
 

@@ -51,6 +51,7 @@ def _entry(fit, name):
     return fit.estimate[i], fit.stderr[i], fit.identifiable[i]
 
 
+@pytest.mark.slow
 def test_the_dynamics_and_the_excited_slips_are_found(fit, truth):
     true_dynamics = np.asarray(dynamics_of(truth.robot))
     # 8 s pin them to a few percent (the 20 s log of the slow test to 5 %)
@@ -70,12 +71,14 @@ def test_the_dynamics_and_the_excited_slips_are_found(fit, truth):
     assert fit.windows_left_out >= 1  # the transient's torques are faster than 100 Hz
 
 
+@pytest.mark.slow
 def test_an_entry_the_log_cannot_see_is_flagged(fit):
     estimate, stderr, identifiable = _entry(fit, "slip.amp3")  # η̇'s sinusoid is sin(0)
     assert not identifiable and stderr == np.inf and estimate == 0.0
     assert fit.robot_stderr()["m_g"] > 0 and fit.converged and not fit.at_bound.any()
 
 
+@pytest.mark.slow
 def test_identified_json_round_trips_for_the_tuner(fit, tmp_path):
     data = fit.to_dict()
     text = json.dumps(data, allow_nan=False)  # strict JSON: no inf or NaN
@@ -90,12 +93,14 @@ def test_identified_json_round_trips_for_the_tuner(fit, tmp_path):
     assert set(data["dynamics"]) == set(DYNAMICS)
 
 
+@pytest.mark.slow
 def test_the_identified_model_predicts_closer(fit, log):
     before = prediction_error(_guess(), log)
     after = prediction_error(fit.scenario, log)
     assert after < before / 5, (before, after)
 
 
+@pytest.mark.slow
 def test_draws_around_spread_by_the_standard_errors(fit):
     spread = fit.to_dict()["spread"]
     draws = draws_around(fit.scenario, spread, jax.random.PRNGKey(0), 256, widen=2.0)
@@ -109,6 +114,7 @@ def test_draws_around_spread_by_the_standard_errors(fit):
     np.testing.assert_array_equal(same.robot.m_g, jnp.full(3, fit.scenario.robot.m_g))
 
 
+@pytest.mark.slow
 def test_bad_settings_are_named(log):
     with pytest.raises(ValueError, match="at least 2 samples per window"):
         Windows.of(log, 0.01, LogNoise())
@@ -133,6 +139,7 @@ def test_the_covariance_is_that_of_linear_least_squares():
     np.testing.assert_array_equal(identifiable, [False, True, True, False])
 
 
+@pytest.mark.slow
 def test_replay_works_under_jit_vmap_and_grad(log, truth):
     data = Windows.of(log, 0.5, LogNoise())
     t, torque = jnp.asarray(data.t[-1, :8]), jnp.asarray(data.torque[-1, :8])

@@ -111,6 +111,7 @@ def beside_the_target(gap: float) -> w.Scenario:
     return scenario._replace(pose0=jnp.array([start[0] - gap, start[1] + 1.0, 0.0]))
 
 
+@pytest.mark.slow
 def test_only_the_paper_law_has_a_singular_margin_and_a_barrier():
     scenario = beside_the_target(0.0)
     signals = signals_at(scenario, jnp.asarray(0.0))

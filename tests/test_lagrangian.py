@@ -79,6 +79,7 @@ def test_free_rolling_conserves_kinetic_energy():
     assert float(energy(y_end)) == pytest.approx(float(energy(y0)), rel=1e-10)
 
 
+@pytest.mark.slow
 def test_the_lagrangian_plant_under_jit_vmap_and_jacfwd():
     batch = w.sample_scenarios(jax.random.PRNGKey(2), 2)
 

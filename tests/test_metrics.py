@@ -80,6 +80,7 @@ def test_settle_outside_the_horizon_is_an_error(runs):
         w.trajectory_metrics(runs["robust"], settle=12.0)
 
 
+@pytest.mark.slow
 def test_trajectory_metrics_batch_jit_and_grad():
     g = w.Gains.paper()
     batch = w.sample_scenarios(jax.random.PRNGKey(0), 3)  # as in test_rollout: compiled once

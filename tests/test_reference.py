@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 import wmrjax as w
@@ -60,6 +61,7 @@ def test_rk4_rollout_matches_dop853():
     )
 
 
+@pytest.mark.slow
 def test_numpy_model_gives_the_same_costs_on_slip_windows_that_stop():
     """The benchmark's hand-written baseline: same RK4 steps, so the same numbers to 1e-8.
 

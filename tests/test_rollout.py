@@ -67,6 +67,7 @@ def test_error_start_skips_the_transient():
     np.testing.assert_allclose(late.torque, full.torque)
 
 
+@pytest.mark.slow
 def test_jit_equals_eager():
     g, sc = w.Gains.paper(), w.paper_scenario()
     jitted = w.tracking_cost(g, sc, t_final=0.003)  # three steps: eager mode is slow

@@ -177,6 +177,7 @@ def test_bounded_command_derivative_is_exact_where_the_bound_binds(kinematic_law
     np.testing.assert_allclose(v_c_dot, central, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_bounded_gradients_are_finite_in_the_model_without_a_limit():
     scenario = w.paper_scenario()
 

@@ -124,6 +124,7 @@ def test_ramped_window_is_smooth_with_exact_acceleration():
     assert np.isfinite(vel_inf)
 
 
+@pytest.mark.slow
 def test_ramp_makes_the_loss_differentiable_in_the_slip_times():
     import wmrjax as w
 

@@ -93,9 +93,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--knot-step", type=float, metavar="S", help="s between knots (default: log / (COUNT-1))"
     )
-    p.add_argument("--plant", default="paper", choices=tuple(PLANTS), help="the model's dynamics")
-    p.add_argument("--window", type=float, default=0.5, help="s, each free-start window")
-    p.add_argument("--substeps", type=int, default=2, help="RK4 steps per sample interval")
+    p.add_argument(
+        "--plant",
+        default="paper",
+        choices=tuple(PLANTS),
+        help="the model's dynamics (default: %(default)s)",
+    )
+    p.add_argument(
+        "--window", type=float, default=0.5, help="s, each free-start window (default: %(default)s)"
+    )
+    p.add_argument(
+        "--substeps",
+        type=int,
+        default=2,
+        help="RK4 steps per sample interval (default: %(default)s)",
+    )
     p.add_argument(
         "--torque-curvature",
         type=float,
@@ -103,20 +115,39 @@ def build_parser() -> argparse.ArgumentParser:
         help="N·m: windows whose logged torque has a larger second difference are left out "
         "(torques faster than the samples; default %(default)s)",
     )
-    p.add_argument("--max-evaluations", type=int, default=100, help="of the solver")
+    p.add_argument(
+        "--max-evaluations",
+        type=int,
+        default=100,
+        help="of the residuals, for the solver (default: %(default)s)",
+    )
     noise = LogNoise()
-    p.add_argument("--pose-noise", type=float, default=noise.pose_m, help="m, of x and y")
-    p.add_argument("--heading-noise", type=float, default=noise.heading_rad, help="rad, of θ")
+    p.add_argument(
+        "--pose-noise",
+        type=float,
+        default=noise.pose_m,
+        help="m, std of x and y (default: %(default)s)",
+    )
+    p.add_argument(
+        "--heading-noise",
+        type=float,
+        default=noise.heading_rad,
+        help="rad, std of θ (default: %(default)s)",
+    )
     p.add_argument(
         "--wheel-speed-noise",
         type=float,
         default=noise.wheel_speed_rel,
-        help="relative, of each wheel speed",
+        help="relative std of each wheel speed (default: %(default)s)",
     )
     p.add_argument("--pose-topic", help="bag: the pose topic (default: the one of its type)")
     p.add_argument("--joint-topic", help="bag: the JointState topic (default: the one)")
-    p.add_argument("--right-joint", default="wheel_right_joint", help="bag: joint name")
-    p.add_argument("--left-joint", default="wheel_left_joint", help="bag: joint name")
+    p.add_argument(
+        "--right-joint", default="wheel_right_joint", help="bag: joint name (default: %(default)s)"
+    )
+    p.add_argument(
+        "--left-joint", default="wheel_left_joint", help="bag: joint name (default: %(default)s)"
+    )
     p.add_argument("--no-plots", dest="plots", action="store_false", help="skip the PNG")
     add_compile_cache_flag(p)
     p.add_argument("--out", metavar="DIR", help="output directory (default: a fresh one)")
