@@ -4,6 +4,7 @@
     python -m tuning.optimize --no-compile-cache # the same, compiling everything afresh
     python -m tuning.optimize --config run.json  # settings from a file; flags override it
     python -m tuning.optimize --controller my_law.py:MyLaw   # your own controller
+    python -m tuning.optimize --scenario identified.json --export ros2   # your robot's log
     python -m tuning.optimize --help             # every option and its default
 
 By default tunes the robust controller's Λ, K, H, Ψ, ς, κ (the logs of the eight
@@ -47,6 +48,8 @@ files written to --out:
                            robust controller's; ParamSpace.load any controller's);
                            gains_cmaes.json as well with --method both; after a
                            fallback (below) gains_final.json: the tuner's own final ones
+  gains.yaml, gains_ros2.yaml   with --export yaml,ros2: the returned gains as YAML and as a
+                           ROS 2 parameter file, units in comments (wmrjax.export)
   checkpoint_<method>.pkl  the optimiser state, every --checkpoint-every iterations
   loss_curves.png, paper_tracking_<method>.png, metric_changes_<method>.png   unless --no-plots
 
