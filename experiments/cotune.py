@@ -107,14 +107,13 @@ def retune(scenario_file: Path, gains_file: Path | None, iterations: int, out: P
 
 
 def identified(log, out: Path):
-    """Identify the log into out/identified.json; returns the file."""
+    """Identify the log into out/identified.json; returns (that file, the `Identification`)."""
     from tuning.outputs import write_json
-    from wmrjax.identify import DISTURBANCE_LEAVES, ROBOT_LEAVES, guess_scenario, identify, knotted
+    from wmrjax.identify import KNOT_LEAVES, guess_scenario, identify, knotted
     from wmrjax.plants import LagrangianPlant
 
     base = knotted(guess_scenario(), log, FIT_KNOTS, FIT_STEP)
-    leaves = ROBOT_LEAVES + ("slip.knots",) + DISTURBANCE_LEAVES
-    fit = identify(log, base, leaves, plant=LagrangianPlant())
+    fit = identify(log, base, KNOT_LEAVES, plant=LagrangianPlant())
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "identified.json", fit.to_dict())
     print(

@@ -27,8 +27,7 @@ from tuning.outputs import write_json
 from wmrjax.compile_cache import add_compile_cache_flag, enable_compile_cache
 from wmrjax.identify import (
     DEFAULT_LEAVES,
-    DISTURBANCE_LEAVES,
-    ROBOT_LEAVES,
+    KNOT_LEAVES,
     STATE,
     TORQUE_CURVATURE,
     Identification,
@@ -203,14 +202,12 @@ def main(argv=None) -> int:
     try:
         log = read_log(args.log, args)
         base = load_scenario(args.base) if args.base else guess_scenario()
-        slips = ("slip.knots",) if args.knots else ()
         if args.knots:
             base = knotted(base, log, args.knots, args.knot_step)
-        leaves = (
-            tuple(args.params.split(","))
-            if args.params
-            else (ROBOT_LEAVES + slips + DISTURBANCE_LEAVES if args.knots else DEFAULT_LEAVES)
-        )
+        if args.params:
+            leaves = tuple(args.params.split(","))
+        else:
+            leaves = KNOT_LEAVES if args.knots else DEFAULT_LEAVES
         noise = LogNoise(args.pose_noise, args.heading_noise, args.wheel_speed_noise, 0.0)
         plant = PLANTS[args.plant]
         fit = identify(

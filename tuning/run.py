@@ -209,14 +209,15 @@ def _best_heldout(history: list[dict]) -> float:
     return min(row["heldout_loss"] for row in history if "heldout_loss" in row)
 
 
-def scenario_sets(config, heldout_seed: int) -> tuple[list[str], Scenario, Scenario]:
+def scenario_sets(
+    config, ranges: SampleRanges, heldout_seed: int
+) -> tuple[list[str], Scenario, Scenario]:
     """(held-out names, held-out batch, training pool) of a config, torque-limited as it
-    says: drawn from its ranges, the held-out set after the named scenarios; or, with
+    says: drawn from `ranges` (the config's), the held-out set after the named scenarios; or, with
     --scenario, drawn around that scenario (`wmrjax.identify.draws_around`), the held-out
     set after it."""
     pool_key, heldout_key = jax.random.PRNGKey(config.seed), jax.random.PRNGKey(heldout_seed)
     if config.scenario is None:
-        ranges = SampleRanges(**{k: tuple(v) for k, v in config.ranges.items()})
         names, heldout = heldout_set(heldout_seed, config.heldout_size, ranges)
         pool = sample_scenarios(pool_key, config.pool_size, ranges)
     else:
@@ -371,7 +372,8 @@ def tune(
     theta0 = replicate(theta0 if box is None else jnp.clip(theta0, *box))  # compile once
     params0 = space.to_params(theta0)
     heldout_seed = config.seed + 1000 if config.heldout_seed is None else config.heldout_seed
-    names, heldout, pool = scenario_sets(config, heldout_seed)
+    ranges = SampleRanges(**{k: tuple(v) for k, v in config.ranges.items()})
+    names, heldout, pool = scenario_sets(config, ranges, heldout_seed)
     fine_settings = reference_settings(objective.settings)  # also the dt/4 check's step
     reference = costs_of(params0, heldout, objective, fine_settings)
     train_batch = _training_batches(config, pool, params0, objective)
@@ -393,7 +395,6 @@ def tune(
     print(_format_baseline(fl_before, names, fl_gains), flush=True)
 
     histories, finals, bests = {}, {}, {}
-    ranges = SampleRanges(**{k: tuple(v) for k, v in config.ranges.items()})
     for method, iterations in _methods(config, objective, box, pool, ranges):
         theta, history, best = run(
             method,

@@ -42,30 +42,32 @@ ROBOT_LEAVES = ("robot.m_g", "robot.i_g", "robot.i_w")  # what the dynamics can 
 SLIP_LEAVES = ("slip.amp", "slip.bias")  # linear in the slips: no local minima
 DISTURBANCE_LEAVES = ("disturbance.bias", "disturbance.amp")
 DEFAULT_LEAVES = ROBOT_LEAVES + SLIP_LEAVES + DISTURBANCE_LEAVES
+KNOT_LEAVES = ROBOT_LEAVES + ("slip.knots",) + DISTURBANCE_LEAVES  # for a `knotted` base
 STATE = ("x", "y", "theta", "wheel_speed_r", "wheel_speed_l")  # residual channels
 SPEED_FLOOR = 0.1  # wheel-speed noise floor, as a fraction of the log's RMS wheel speed
 TORQUE_CURVATURE = 1.0  # N·m, the largest second difference of the logged torque a window keeps
 SINGULAR = 1e-10  # eigenvalue of the scaled JᵀJ, relative to its largest, counted as 0
 
 
+def _without_slip_sinusoids(scenario: Scenario) -> Scenario:
+    zero = jnp.zeros(3)
+    return scenario._replace(slip=scenario.slip._replace(amp=zero, bias=zero))
+
+
 def guess_scenario() -> Scenario:
     """The model before identification: the paper's robot, target, slip frequencies and
     onset, with no slip or disturbance known (their amplitudes and biases 0)."""
-    paper = paper_scenario()
-    zero3, zero2 = jnp.zeros(3), jnp.zeros(2)
-    return paper._replace(
-        slip=paper.slip._replace(amp=zero3, bias=zero3),
-        disturbance=paper.disturbance._replace(amp=zero2, bias=zero2),
-    )
+    paper = _without_slip_sinusoids(paper_scenario())
+    zero = jnp.zeros(2)
+    return paper._replace(disturbance=paper.disturbance._replace(amp=zero, bias=zero))
 
 
 def knotted(base: Scenario, log: RobotLog, count: int, step: float | None) -> Scenario:
-    """base with its sinusoidal slips off and `count` knots (0) over the log instead."""
+    """base with its sinusoidal slips off and `count` knots (0) over the log instead
+    (`step` s apart; None: spread over the log)."""
     duration = float(log.t[-1] - log.t[0])
     step = duration / (count - 1) if step is None else step
-    zero = jnp.zeros(3)
-    quiet = base._replace(slip=base.slip._replace(amp=zero, bias=zero))
-    return with_knots(quiet, count, step)
+    return with_knots(_without_slip_sinusoids(base), count, step)
 
 
 def default_domain(leaf: str, base: Scenario):
@@ -341,10 +343,9 @@ def draws_around(scenario: Scenario, spread: dict, key: Array, n: int, widen: fl
         if name not in spread:
             leaves.append(leaf)
             continue
-        stderr = np.asarray(
-            [np.nan if x is None else x for x in np.ravel(spread[name]["stderr"])], dtype=float
-        ).reshape(np.shape(leaf)[1:])
-        stderr = jnp.broadcast_to(jnp.asarray(np.nan_to_num(stderr, nan=0.0)) * widen, leaf.shape)
+        stderr = np.array(spread[name]["stderr"], dtype=float)  # None (not identifiable): NaN
+        stderr = np.nan_to_num(stderr, nan=0.0).reshape(np.shape(leaf)[1:]) * widen
+        stderr = jnp.broadcast_to(stderr, leaf.shape)
         noise = jax.random.normal(keys[name], jnp.shape(leaf), leaf.dtype)
         if spread[name]["kind"] == "Positive":
             leaves.append(leaf * jnp.exp(stderr / leaf * noise))
@@ -497,7 +498,7 @@ def identify(
         names=space.names(),
         estimate=np.asarray(natural(space, theta)),
         stderr=stderr,
-        identifiable=identifiable[:size],
+        identifiable=identifiable,
         dynamics=np.asarray(dynamics_of(scenario.robot)),
         dynamics_stderr=dynamics_stderr,
         residual_rms=np.sqrt(np.mean(error**2, axis=0)),
@@ -511,9 +512,7 @@ def identify(
         evaluations=int(fit.nfev),
         wall_s=time.perf_counter() - started,
         converged=bool(fit.status > 0),
-        at_bound=(fit.active_mask != 0)
-        if size == 0
-        else _scatter(fit.active_mask != 0, free)[:size],
+        at_bound=_scatter(fit.active_mask != 0, free)[:size],
         solver=str(fit.message),
     )
 
