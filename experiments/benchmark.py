@@ -1,20 +1,27 @@
-"""Speed of the simulator and its gradients, side by side with NumPy and solve_ivp.
+"""Speed of the simulator and its gradients, side by side with NumPy, Numba and solve_ivp.
 
     python -m experiments.benchmark            # the full run (the paper's 20 s), ~20 min on 2 cores
     python -m experiments.benchmark --quick    # 1 s horizons, small batches: mostly compilation
     python -m experiments.benchmark --out bench.json
-    (scipy comes with the test extras: pip install -e ".[test]")
+    (scipy comes with the test extras: pip install -e ".[test]"; numba with
+    pip install -e ".[bench]", and the table says when it is missing)
 
 One command measures, on this machine, with `wmrjax.devices.configure_cpu()`
 applied (every core a device, whole rollout loops compiled as one kernel):
 forward throughput of `tracking_cost_batch` in scenario-steps/s (RK4 steps ×
-scenarios) at several batch sizes in float64 and float32; the reverse- and
-forward-mode gradient of the batch-mean loss w.r.t. the gains (time, ratio to
-the forward pass, XLA's memory estimate); compile times; the baselines on the
-same model and scenarios: the hand-written NumPy model of
-`experiments.numpy_model` (batch vectorised, a Python loop over RK4 steps) and
-`scipy.integrate.solve_ivp` (DOP853) per scenario at matched accuracy; the FLOP
-count of one RK4 step (XLA cost analysis) against the machine's peak; and the
+scenarios; best of 3 runs after compiling) at several batch sizes in float64
+and float32; the reverse- and forward-mode gradient of the batch-mean loss
+w.r.t. the gains (time, ratio to the forward pass, XLA's memory estimate);
+compile times; the baselines on the same model and scenarios: the hand-written
+NumPy model of
+`experiments.numpy_model` (batch vectorised, a Python loop over RK4 steps), the
+same loop compiled by Numba in `experiments.numba_model` (scalar code, the
+scenarios across the cores; at every batch size, best of 3 after a first call
+that compiles) and `scipy.integrate.solve_ivp` (DOP853) per scenario at matched
+accuracy, each checked against the JAX costs; the FLOP and transcendental counts
+of one RK4 step (XLA cost analysis) against the machine's peak; a roofline:
+the measured cost, on one core, of one float64 sin and of one FMA per array
+element (`_roofline`), and what they make of one RK4 step's counts; and the
 speed-up from the second core (a subprocess with one device). It prints a
 table and writes JSON.
 """
@@ -32,6 +39,9 @@ from wmrjax.devices import configure_cpu
 ACCURACY = 1e-4  # relative error of ∫‖e‖²dt on paper_scenario() against the fine reference
 AGREEMENT = 1e-8  # max relative difference baseline vs JAX (float64, same RK4 steps)
 FMA_UNITS = 2  # 512-bit FMA units per core of a Xeon Scalable (an assumption; see the peak)
+REPEATS = 3  # timed runs of a forward pass or a baseline rollout; the best counts
+ROOFLINE_ELEMENTS = 2**20  # float64 elements per pass of the roofline kernels (8 MB)
+FMA_CHAIN = 64  # dependent FMAs per element in the roofline's FMA kernel
 
 SIZES = {
     "full": dict(t_final=20.0, batches=(1, 64, 1024, 4096), grad_batch=1024, ivp_batch=2),
@@ -39,8 +49,19 @@ SIZES = {
 }
 
 
-def _timed(fn, *args, compiled_out=None):
-    """(compile seconds, run seconds, result): compiled ahead of time, then run once.
+def _best_of(repeats: int, fn, *args):
+    """(best seconds of `repeats` calls, the last result)."""
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn(*args)
+        best = min(best, time.perf_counter() - start)
+    return best, out
+
+
+def _timed(fn, *args, compiled_out=None, repeats=1):
+    """(compile seconds, run seconds, result): compiled ahead of time, then the best of
+    `repeats` runs.
 
     compiled_out: a list that receives the compiled function, for its memory analysis.
     """
@@ -51,14 +72,16 @@ def _timed(fn, *args, compiled_out=None):
     compile_s = time.perf_counter() - start
     if compiled_out is not None:
         compiled_out.append(compiled)
-    start = time.perf_counter()
-    out = jax.block_until_ready(compiled(*args))
-    return compile_s, time.perf_counter() - start, out
+    run_s, out = _best_of(repeats, lambda: jax.block_until_ready(compiled(*args)))
+    return compile_s, run_s, out
 
 
 def _forward(w, jax, gains, scenarios, t_final, dt):
     return _timed(
-        lambda g, s: w.tracking_cost_batch(g, s, t_final=t_final, dt=dt), gains, scenarios
+        lambda g, s: w.tracking_cost_batch(g, s, t_final=t_final, dt=dt),
+        gains,
+        scenarios,
+        repeats=REPEATS,
     )
 
 
@@ -87,23 +110,91 @@ def _peak_flops() -> dict:
     }
 
 
-def _step_flops(w, jax, jnp, gains, scenario, dt) -> float:
-    """XLA's FLOP count of one RK4 step of the closed loop, one scenario."""
+def _step_cost(w, jax, jnp, gains, scenario, dt) -> dict:
+    """XLA's counts for one RK4 step of the closed loop, one scenario: "flops" and
+    "transcendentals" (sin, cos, sqrt, rsqrt, ... evaluations), with the time signals
+    advanced from the step's start as the rollout does (`wmrjax.signals.rk4_nodes`);
+    the divergence check and the costs' bookkeeping between steps are left out."""
     from wmrjax.integrators import rk4
     from wmrjax.rollout import LoopState, closed_loop
-    from wmrjax.signals import signals_at
+    from wmrjax.signals import clock, phases_at, rk4_nodes
 
     step = rk4(closed_loop(w.Robust(), w.PaperPlant(), w.HardSaturation()), dt)
     zero = jnp.zeros(())
     y0 = LoopState(scenario.pose0, jnp.zeros(2), w.AdaptiveGains.zeros(), zero, zero, zero)
+    k = jnp.asarray(100, jnp.int32)
 
-    def one_step(y, t):
-        nodes = tuple(signals_at(scenario, t + c * dt) for c in (0.0, 0.5, 1.0))
-        return step(t, y, (gains, scenario, w.CostConfig()), nodes)[0]
+    def one_step(y, phases, rotations):
+        nodes, _ = rk4_nodes(scenario, k, dt, phases, rotations, jnp.float64)
+        return step(nodes[0].t, y, (gains, scenario, w.CostConfig()), nodes)[0]
 
-    cost = jax.jit(one_step).lower(y0, jnp.asarray(0.1)).compile().cost_analysis()
+    args = (y0, phases_at(scenario, k * dt), clock(scenario, dt))
+    cost = jax.jit(one_step).lower(*args).compile().cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
-    return float(cost["flops"])
+    return {k: float(cost[k]) for k in ("flops", "transcendentals")}
+
+
+def _roofline() -> dict:
+    """The measured cost, on one core, of one float64 sin and of one FMA per array element.
+
+    sin: y[i] = sin(x[i]) over ROOFLINE_ELEMENTS arguments uniform in [0, 40) rad (the
+    model's phases over 20 s). FMA: a[i] = a[i]·b + c, FMA_CHAIN times per element (a
+    dependent chain per element, independent across elements), divided by FMA_CHAIN.
+    Best of 5 passes each. With Numba: compiled loops (sin from libm, as in the Numba
+    baseline; the FMA loop contracted and vectorised by LLVM). Without it: NumPy ufuncs
+    (np.sin; a multiply and an add pass per FMA, memory bound: an upper bound).
+    """
+    import numpy as np
+
+    from experiments import numba_model
+
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0.0, 40.0, ROOFLINE_ELEMENTS)
+    y, a = np.empty_like(x), np.ones_like(x)
+    if numba_model.available():
+        sines, fmas, method = _numba_roofline_kernels()
+        sines(x, y)  # compiles
+        fmas(a, 0.5, 0.5)
+    else:
+        method = "numpy: np.sin; np.multiply then np.add per FMA (memory bound)"
+
+        def sines(x, y):
+            np.sin(x, out=y)
+
+        def fmas(a, b, c):
+            for _ in range(FMA_CHAIN):
+                np.multiply(a, b, out=a)
+                np.add(a, c, out=a)
+
+    sin_s, _ = _best_of(5, sines, x, y)
+    fma_s, _ = _best_of(5, fmas, a, 0.5, 0.5)
+    return {
+        "sin_ns": sin_s / ROOFLINE_ELEMENTS * 1e9,
+        "fma_ns": fma_s / (ROOFLINE_ELEMENTS * FMA_CHAIN) * 1e9,
+        "method": f"{method}; {ROOFLINE_ELEMENTS} elements, one core, best of 5",
+    }
+
+
+def _numba_roofline_kernels():
+    """(sin kernel, FMA kernel, method): single-threaded Numba loops for `_roofline`."""
+    import math
+
+    import numba
+
+    @numba.njit(fastmath=False)
+    def sines(x, y):
+        for i in range(x.size):
+            y[i] = math.sin(x[i])
+
+    @numba.njit(fastmath={"contract"})  # a·b + c fused into one FMA
+    def fmas(a, b, c):
+        for i in range(a.size):
+            v = a[i]
+            for _ in range(FMA_CHAIN):
+                v = v * b + c
+            a[i] = v
+
+    return sines, fmas, "numba: math.sin (libm); a·b + c contracted to FMA"
 
 
 def _solve_ivp_rate(nm, p, gains, t_final, rtol):
@@ -126,6 +217,44 @@ def _solve_ivp_rate(nm, p, gains, t_final, rtol):
         finals.append(sol.y[:, -1])
     wall = time.perf_counter() - start
     return n * t_final / wall, np.stack(finals, axis=1)
+
+
+def _agreement(final, costs) -> tuple[float, int]:
+    """(max relative difference of a baseline's ∫‖e‖², ∫‖τ‖² (final[7:9]) from the JAX
+    costs, how many rollouts compared): the healthy ones, as JAX freezes a diverged
+    rollout and the baselines do not."""
+    import numpy as np
+
+    ref = np.stack([np.asarray(costs.error), np.asarray(costs.torque)])
+    healthy = ~np.asarray(costs.diverged)
+    diff = np.abs(final[7:9] - ref)[:, healthy] / np.abs(ref)[:, healthy]
+    return float(np.max(diff)), int(healthy.sum())
+
+
+def _baseline_row(name, batch, steps, wall, final, costs, jax_rate) -> dict:
+    """A baseline's row: `steps` scenario-steps in `wall` s, against JAX's float64 rate."""
+    agree, compared = _agreement(final, costs)
+    return {
+        "batch": batch,
+        "steps_per_s": steps / wall,
+        f"jax_over_{name}": jax_rate * wall / steps,
+        "compared": compared,
+        "max_rel_diff_vs_jax": agree,
+        "agrees": agree < AGREEMENT,
+    }
+
+
+def _numba_rollout(nb, table, gains, dt, n_steps) -> tuple[float, float, object]:
+    """(first call s, best of REPEATS s, final state) of the Numba baseline.
+
+    The first call takes one RK4 step: on the first batch it compiles the kernel (or
+    loads it from Numba's on-disk cache), later it costs next to nothing.
+    """
+    start = time.perf_counter()
+    nb.rollout(table, gains, dt, 1)
+    first_s = time.perf_counter() - start
+    wall, final = _best_of(REPEATS, nb.rollout, table, gains, dt, n_steps)
+    return first_s, wall, final
 
 
 def _section_in_subprocess(section: str, size: str) -> dict:
@@ -221,6 +350,7 @@ def run(size: str) -> dict:
     import numpy as np
 
     import wmrjax as w
+    from experiments import numba_model as nb
     from experiments import numpy_model as nm
 
     cfg = SIZES[size]
@@ -239,11 +369,15 @@ def run(size: str) -> dict:
             "devices": [str(d) for d in jax.devices()],
             "xla_flags": os.environ.get("XLA_FLAGS", ""),
         },
-        "versions": {"python": platform.python_version(), "jax": jax.__version__},
+        "versions": {
+            "python": platform.python_version(),
+            "jax": jax.__version__,
+            "numba": nb.numba.__version__ if nb.available() else None,
+        },
         "date": time.strftime("%Y-%m-%d %H:%M"),
     }
 
-    forward = []
+    forward, costs64 = [], {}  # costs64: the float64 costs by batch, the baselines' reference
     for dtype in ("float64", "float32"):
         for batch in cfg["batches"]:
             scenarios = _cast(jax, w.sample_scenarios(key, batch), dtype)
@@ -260,8 +394,15 @@ def run(size: str) -> dict:
                     "diverged": int(np.sum(costs.diverged)),
                 }
             )
+            if dtype == "float64":
+                costs64[batch] = costs
             print(f"forward {dtype} batch {batch}: {forward[-1]['steps_per_s']:.3g} steps/s")
     result["forward"] = forward
+
+    def jax_rate(batch):
+        return next(
+            r["steps_per_s"] for r in forward if r["dtype"] == "float64" and r["batch"] == batch
+        )
 
     result["gradient"] = _gradients(size, reverse=False)  # reverse: see SECTIONS
     print("gradient, whole loops:", result["gradient"])
@@ -271,30 +412,32 @@ def run(size: str) -> dict:
     # NumPy baseline, same model and scenarios
     numpy_rows = []
     for batch in (1, 1024):
-        sc = w.sample_scenarios(key, batch)
-        p = nm.scenario_arrays(sc)
+        p = nm.scenario_arrays(w.sample_scenarios(key, batch))
         start = time.perf_counter()
         final = nm.rollout(p, flat_gains, dt, n_steps)
         wall = time.perf_counter() - start
-        costs = w.tracking_cost_batch(gains, sc, t_final=t_final, dt=dt)
-        ref = np.stack([np.asarray(costs.error), np.asarray(costs.torque)])
-        healthy = ~np.asarray(costs.diverged)  # JAX freezes a diverged rollout; NumPy does not
-        agree = float(np.max(np.abs(final[7:9] - ref)[:, healthy] / np.abs(ref)[:, healthy]))
-        jax_rate = next(
-            r["steps_per_s"] for r in forward if r["dtype"] == "float64" and r["batch"] == batch
-        )
         numpy_rows.append(
-            {
-                "batch": batch,
-                "steps_per_s": batch * n_steps / wall,
-                "jax_over_numpy": jax_rate / (batch * n_steps / wall),
-                "compared": int(healthy.sum()),
-                "max_rel_diff_vs_jax": agree,
-                "agrees": agree < AGREEMENT,
-            }
+            _baseline_row(
+                "numpy", batch, batch * n_steps, wall, final, costs64[batch], jax_rate(batch)
+            )
         )
         print(f"numpy batch {batch}: {numpy_rows[-1]}")
     result["numpy"] = numpy_rows
+
+    # Numba baseline: the NumPy model's loop compiled, same scenarios, every batch size
+    if nb.available():
+        numba_rows = []
+        for batch in cfg["batches"]:
+            table = nb.parameter_table(nm.scenario_arrays(w.sample_scenarios(key, batch)))
+            first_s, wall, final = _numba_rollout(nb, table, flat_gains, dt, n_steps)
+            row = _baseline_row(
+                "numba", batch, batch * n_steps, wall, final, costs64[batch], jax_rate(batch)
+            )
+            numba_rows.append(row | {"compile_s": first_s})
+            print(f"numba batch {batch}: {numba_rows[-1]}")
+        result["numba"] = numba_rows
+    else:
+        result["numba"] = {"missing": f"numba is not installed: {nb.INSTALL}"}
 
     # solve_ivp at matched accuracy on the paper scenario
     paper = w.paper_scenario()
@@ -327,14 +470,30 @@ def run(size: str) -> dict:
     print("solve_ivp:", result["solve_ivp"])
 
     peak = _peak_flops()
-    flops = _step_flops(w, jax, jnp, gains, paper, dt)
+    step_cost = _step_cost(w, jax, jnp, gains, paper, dt)
+    flops = step_cost["flops"]
     best_rate = max(r["steps_per_s"] for r in forward if r["dtype"] == "float64")
     result["flops"] = {
         "per_step_per_scenario": flops,
+        "transcendentals_per_step_per_scenario": step_cost["transcendentals"],
         **peak,
         "best_float64_achieved_flop_per_s": flops * best_rate,
         "fraction_of_peak": flops * best_rate / peak["float64_flop_per_s"],
     }
+    roofline = _roofline()
+    cores = os.cpu_count() or 1
+    # one RK4 step, one scenario, one core: bound by its sines (transcendentals × sin_ns,
+    # counting every transcendental as a sin) or by its arithmetic (flops / 2 FMAs × fma_ns)
+    roofline |= {
+        "step_sin_bound_ns": step_cost["transcendentals"] * roofline["sin_ns"],
+        "step_fma_bound_ns": flops / 2 * roofline["fma_ns"],
+        "jax_step_ns_per_core": cores / best_rate * 1e9,
+    }
+    if nb.available():
+        best_numba = max(r["steps_per_s"] for r in result["numba"])
+        roofline["numba_step_ns_per_core"] = cores / best_numba * 1e9
+    result["roofline"] = roofline
+    print("roofline:", roofline)
     batch = 1024
     one_device = _section_in_subprocess("forward-one-device", size)["steps_per_s"]
     all_devices = next(
@@ -375,6 +534,16 @@ def table(result: dict) -> str:
     for r in result["numpy"]:
         row(f"NumPy float64 batch {r['batch']} (steps/s)", f"{r['steps_per_s']:.3g}")
         row(f"  JAX / NumPy at batch {r['batch']}", f"{r['jax_over_numpy']:.1f}×")
+    if "missing" in result["numba"]:
+        lines.append(f"Numba baseline left out: {result['numba']['missing']}")
+    else:
+        row(
+            "Numba compile (or cache load), first call (s)",
+            f"{result['numba'][0]['compile_s']:.1f}",
+        )
+        for r in result["numba"]:
+            row(f"Numba float64 batch {r['batch']} (steps/s)", f"{r['steps_per_s']:.3g}")
+            row(f"  JAX / Numba at batch {r['batch']}", f"{r['jax_over_numba']:.1f}×")
     ivp = result["solve_ivp"]
     row(f"solve_ivp DOP853 rtol {ivp['rtol']} (sim s / s)", f"{ivp['simulated_s_per_wall_s']:.3g}")
     row("JAX batch 1 (sim s / s)", f"{ivp['jax_batch1_simulated_s_per_wall_s']:.3g}")
@@ -400,9 +569,20 @@ def table(result: dict) -> str:
     fl = result["flops"]
     row("FLOP per RK4 step (XLA cost analysis)", f"{fl['per_step_per_scenario']:.0f}")
     row("fraction of float64 peak", f"{100 * fl['fraction_of_peak']:.2f} %")
+    rf = result["roofline"]
+    row("transcendentals per RK4 step (XLA)", f"{fl['transcendentals_per_step_per_scenario']:.0f}")
+    row("float64 sin, one core (ns per element)", f"{rf['sin_ns']:.2f}")
+    row("float64 FMA, one core (ns per element)", f"{rf['fma_ns']:.3f}")
+    row(
+        "per RK4 step: sin-bound ns, FMA-bound ns",
+        f"{rf['step_sin_bound_ns']:.0f}, {rf['step_fma_bound_ns']:.0f}",
+    )
+    row("per RK4 step, JAX float64 best (ns per core)", f"{rf['jax_step_ns_per_core']:.0f}")
+    if "numba_step_ns_per_core" in rf:
+        row("per RK4 step, Numba best (ns per core)", f"{rf['numba_step_ns_per_core']:.0f}")
     d = result["devices"]
     row(f"second core: all / one device, batch {d['batch']}", f"{d['speedup']:.2f}×")
-    lines += ["", f"peak: {fl['derivation']}"]
+    lines += ["", f"peak: {fl['derivation']}", f"roofline: {rf['method']}"]
     return "\n".join(lines)
 
 

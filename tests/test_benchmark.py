@@ -1,5 +1,6 @@
 """`python -m experiments.benchmark --quick` runs, writes every field, and its baselines agree."""
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -25,6 +26,15 @@ FIELDS = {
         "float32_grad_rel_diff",
     ],
     "numpy": ["batch", "steps_per_s", "jax_over_numpy", "max_rel_diff_vs_jax", "agrees"],
+    "numba": [
+        "batch",
+        "steps_per_s",
+        "jax_over_numba",
+        "compile_s",
+        "max_rel_diff_vs_jax",
+        "agrees",
+        "compared",
+    ],
     "solve_ivp": [
         "rtol",
         "paper_error_rel_to_fine",
@@ -33,13 +43,28 @@ FIELDS = {
         "jax_over_solve_ivp",
         "max_rel_diff_vs_fine_jax",
     ],
-    "flops": ["per_step_per_scenario", "float64_flop_per_s", "derivation", "fraction_of_peak"],
+    "flops": [
+        "per_step_per_scenario",
+        "transcendentals_per_step_per_scenario",
+        "float64_flop_per_s",
+        "derivation",
+        "fraction_of_peak",
+    ],
     "devices": ["one_device_steps_per_s", "all_devices_steps_per_s", "speedup"],
+    "roofline": [
+        "sin_ns",
+        "fma_ns",
+        "method",
+        "step_sin_bound_ns",
+        "step_fma_bound_ns",
+        "jax_step_ns_per_core",
+    ],
 }
 
 
 @pytest.mark.slow
 def test_quick_benchmark_fields_and_agreement(tmp_path):
+    numba_installed = importlib.util.find_spec("numba") is not None
     out = tmp_path / "bench.json"
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     proc = subprocess.run(
@@ -51,7 +76,12 @@ def test_quick_benchmark_fields_and_agreement(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "JAX / NumPy" in proc.stdout
     result = json.loads(out.read_text())
+    if not numba_installed:  # the table says so, the JSON says how to install it
+        assert "pip install" in result["numba"]["missing"]
+        assert "Numba baseline left out" in proc.stdout
     for section, fields in FIELDS.items():
+        if section == "numba" and not numba_installed:
+            continue
         rows = result[section] if isinstance(result[section], list) else [result[section]]
         for row in rows:
             assert set(fields) <= set(row), (section, set(fields) - set(row))
@@ -59,6 +89,11 @@ def test_quick_benchmark_fields_and_agreement(tmp_path):
     assert all(r["diverged"] == 0 for r in result["forward"])
     # baselines do equal work: same numbers as the JAX rollout
     assert all(r["agrees"] for r in result["numpy"]), result["numpy"]
+    if numba_installed:
+        assert "JAX / Numba" in proc.stdout
+        batches = [r["batch"] for r in result["forward"] if r["dtype"] == "float64"]
+        assert [r["batch"] for r in result["numba"]] == batches
+        assert all(r["agrees"] for r in result["numba"]), result["numba"]
     ivp = result["solve_ivp"]
     assert ivp["rtol"] is not None and ivp["paper_error_rel_to_fine"] < 1e-4
     assert ivp["jax_paper_error_rel_to_fine_at_dt"] < 1e-4

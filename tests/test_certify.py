@@ -62,8 +62,10 @@ def test_widen_keeps_the_training_ranges_inside_and_respects_the_floors():
 
 def test_chunks_match_one_batch(scenarios, costs):
     whole = w.rollout_batch(w.Robust(), w.Gains.paper(), scenarios, **SETTINGS)
+    # the same rollouts compiled for other batch sizes: the signals' rotations round
+    # differently in vector and remainder loops (8.7e-12 measured); a mixed-up chunk is O(1)
     for name in ("max_error_settled", "peak_torque", "diverged"):
-        np.testing.assert_allclose(getattr(costs, name), getattr(whole, name), rtol=1e-12)
+        np.testing.assert_allclose(getattr(costs, name), getattr(whole, name), rtol=1e-10)
 
 
 def test_violations_count_each_kind(costs):

@@ -1,4 +1,4 @@
-"""Time-only signals on the RK4 grid, and `materialize` as an exact identity."""
+"""Time-only signals advanced node by node on the RK4 grid; `materialize` an exact identity."""
 
 import jax
 import jax.numpy as jnp
@@ -7,8 +7,9 @@ import numpy as np
 import wmrjax as w
 from wmrjax.fusion import materialize
 from wmrjax.integrators import rk4
+from wmrjax.rollout import BLOCK_STEPS
 from wmrjax.scenario import sinusoid_at, slip_at, target_at
-from wmrjax.signals import rk4_node_signals
+from wmrjax.signals import clock, phases_at, rk4_nodes
 
 
 def test_signals_at_matches_the_scenario_functions():
@@ -21,15 +22,45 @@ def test_signals_at_matches_the_scenario_functions():
         np.testing.assert_array_equal(got, want)
 
 
-def test_rk4_node_signals_are_the_signals_at_the_nodes():
-    sc, dt = w.sample_scenarios(jax.random.PRNGKey(1), 1), 1e-3
-    sc = w.scenario_at(sc, 0)
-    start, middle, end = rk4_node_signals(sc, jnp.asarray(2500), dt, 7, jnp.float64)
-    for i, k in enumerate(range(2500, 2507)):
+def _advanced_nodes(sc, first: int, dt: float, n: int):
+    """The signals at the RK4 nodes of n steps from step `first`, advanced by rotations."""
+
+    def step(phases, k):
+        nodes, phases = rk4_nodes(sc, k, dt, phases, clock(sc, dt), jnp.float64)
+        return phases, nodes
+
+    start = phases_at(sc, jnp.asarray(first * dt))
+    return jax.lax.scan(step, start, first + jnp.arange(n, dtype=jnp.int32))[1]
+
+
+def test_advanced_node_signals_are_the_signals_at_the_nodes_over_a_block():
+    sc, dt, first = w.scenario_at(w.sample_scenarios(jax.random.PRNGKey(1), 1), 0), 1e-3, 2500
+    start, middle, end = _advanced_nodes(sc, first, dt, BLOCK_STEPS)
+    for i in (0, 1, 57, BLOCK_STEPS - 1):
+        k = first + i
         for nodes, t in ((start, k * dt), (middle, (k + 0.5) * dt), (end, (k + 1) * dt)):
             want = w.signals_at(sc, jnp.asarray(t))
             for a, b in zip(jax.tree.leaves(nodes), jax.tree.leaves(want), strict=True):
-                np.testing.assert_allclose(a[i], b, rtol=1e-14, atol=1e-14)
+                np.testing.assert_allclose(a[i], b, rtol=1e-13, atol=1e-13)
+
+
+def test_advanced_node_signals_have_the_exact_derivative_in_the_frequencies():
+    sc, dt, first = w.paper_scenario(), 1e-3, 3000
+
+    def last_end(freq, exact: bool):
+        s = sc._replace(slip=sc.slip._replace(freq=freq))
+        t = (first + BLOCK_STEPS) * dt
+        u = (
+            w.signals_at(s, jnp.asarray(t))
+            if exact
+            else jax.tree.map(lambda x: x[-1], _advanced_nodes(s, first, dt, BLOCK_STEPS)[2])
+        )
+        return jnp.concatenate([u.slip_vel, u.slip_acc])
+
+    freq = sc.slip.freq
+    np.testing.assert_allclose(
+        jax.jacfwd(last_end)(freq, False), jax.jacfwd(last_end)(freq, True), atol=1e-11
+    )
 
 
 def test_rk4_with_given_nodes_equals_rk4_with_times():

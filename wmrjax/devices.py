@@ -4,8 +4,9 @@
 `tracking_cost_batch`, the tuner) runs: the batch axis is split over a `Mesh`
 of all devices (`jax.devices()`), so the same code uses the cores of a CPU
 (exposed as host devices by `configure_cpu`), several GPUs, or the devices of a
-multi-host run started with `jax.distributed.initialize` (then every process
-passes the same whole batch).
+multi-host run started with `jax.distributed.initialize`: then every process
+passes the same whole batch and gets the whole result back (docs/performance.md,
+"Several processes, a cluster, several GPUs").
 
 `configure_cpu` sets XLA flags, so it must run before JAX creates its backends
 (before the first array); the command-line tools call it first.
@@ -15,6 +16,7 @@ import os
 
 import jax
 import jax.numpy as jnp
+from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 BATCH_AXIS = "batch"
@@ -67,6 +69,22 @@ def replicate(tree):
     return jax.device_put(tree, sharding)
 
 
+def whole(tree):
+    """Every leaf of `tree` as this process's own array: leaves spread over the devices of
+    other processes too (a `jax.distributed` run) are gathered from all of them.
+
+    A leaf this process holds entirely (every leaf of a single-process run) is returned
+    as it is; a gathered one lands on this process's default device.
+    """
+
+    def gathered(x):
+        if getattr(x, "is_fully_addressable", True):
+            return x
+        return jnp.asarray(multihost_utils.process_allgather(x, tiled=True))
+
+    return jax.tree.map(gathered, tree)
+
+
 def over_devices(fn, batch):
     """fn(batch) with the batch's leading axis split over all devices.
 
@@ -75,7 +93,9 @@ def over_devices(fn, batch):
     batch is padded with copies of its last entry to a multiple of the device
     count, and the padding is cut from the result. Inside jit it places a
     sharding constraint; outside, it moves the batch onto the devices. A batch
-    smaller than the device count runs unsplit.
+    smaller than the device count runs unsplit. In a multi-process run every process
+    passes the same whole batch; outside jit each gets the whole result (`whole`), inside
+    jit the result stays one global array split over the processes.
     """
     n_devices = len(jax.devices())
     n = jax.tree.leaves(batch)[0].shape[0]
@@ -91,4 +111,6 @@ def over_devices(fn, batch):
     else:
         batch = jax.device_put(batch, sharding)
     out = fn(batch)
+    if not traced and jax.process_count() > 1:
+        out = whole(out)
     return jax.tree.map(lambda x: x[:n], out) if pad else out

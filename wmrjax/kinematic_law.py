@@ -151,15 +151,19 @@ def velocity_command(
     layers: Layers = LAYERS["smooth"],
     speed_limit: Array | None = None,
     kinematic_law: str = "paper",
+    pose_heading: tuple[Array, Array] | None = None,
 ):
     """v_c of (15) with the robust term χ̂ of (29): returns (v_c (2,) rad/s, e (2,) m).
 
     layers: the boundary-layer variant of χ̂ (`wmrjax.layers.LAYERS`);
     speed_limit: m/s, if given the feedback Λe is bounded to it (`bounded_feedback`;
     for the point law its forward component only, `bounded_closing_speed`);
-    kinematic_law: where h is taken, "paper" or "point" (`KINEMATIC_LAWS`).
+    kinematic_law: where h is taken, "paper" or "point" (`KINEMATIC_LAWS`);
+    pose_heading: (cos θ, sin θ) of the pose, if already computed.
     """
-    zeta, target_vel = target_in_body(target, pose, heading(pose[2], gains.kappa))
+    if pose_heading is None:
+        pose_heading = heading(pose[2], gains.kappa)
+    zeta, target_vel = target_in_body(target, pose, pose_heading)
     e = tracking_error(zeta, model)
     zeta, target_vel, e = materialize((zeta, target_vel, e), gains.kappa)
     chi_hat = gamma_hat * layers.direction(e, gains.varsigma)
@@ -190,16 +194,18 @@ def velocity_command_and_rate(
     as in `velocity_command`.
     """
     pose_dot = pose_rate(wheel_speed, jnp.zeros_like(pose), model, pose_heading)
+    cos, sin = pose_heading
+    heading_dot = (-sin * pose_dot[2], cos * pose_dot[2])  # d/dt (cos θ, sin θ), no new cos, sin
 
-    def command(pose_, gamma_, pos_, vel_):
+    def command(pose_, heading_, gamma_, pos_, vel_):
         target_ = TargetState(pos_, vel_, target.acc)
         return velocity_command(
-            target_, pose_, gamma_, gains, model, layers, speed_limit, kinematic_law
+            target_, pose_, gamma_, gains, model, layers, speed_limit, kinematic_law, heading_
         )
 
     (v_c, e), (v_c_dot, _) = jax.jvp(
         command,
-        (pose, gamma_hat, target.pos, target.vel),
-        (pose_dot, gamma_rate, target.vel, target.acc),
+        (pose, pose_heading, gamma_hat, target.pos, target.vel),
+        (pose_dot, heading_dot, gamma_rate, target.vel, target.acc),
     )
     return v_c, v_c_dot, e

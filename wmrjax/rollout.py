@@ -45,7 +45,7 @@ from wmrjax.registry import by_name
 from wmrjax.robot import RobotParams
 from wmrjax.saturation import HardSaturation, Saturation
 from wmrjax.scenario import Scenario
-from wmrjax.signals import Signals, rk4_node_signals, signals_at
+from wmrjax.signals import Phases, Signals, clock, phases_at, rk4_nodes, signals_at
 from wmrjax.stiffness import step_stiffness
 from wmrjax.validation import check_call, check_component
 
@@ -248,8 +248,11 @@ def _rollout(params, scenario, cost, limits, *, controller, plant, saturation, d
     block = min(BLOCK_STEPS, n_steps)
     n_blocks = -(-n_steps // block)  # the last block may run past n_steps: those steps are no-ops
 
-    def step_body(carry: _Carry, xs):
-        k, nodes = xs
+    rotations = clock(scenario, dt)
+
+    def step_body(carry_phases: tuple[_Carry, Phases], k):
+        carry, phases = carry_phases
+        nodes, next_phases = rk4_nodes(scenario, k, dt, phases, rotations, dtype)
         alive = (carry.status == 0) & (k < n_steps)
         y_in = _where(alive, carry.y, y0)  # frozen rollouts step a harmless dummy
         y_next, evaluation = step(nodes[0].t, y_in, args, nodes)
@@ -281,14 +284,15 @@ def _rollout(params, scenario, cost, limits, *, controller, plant, saturation, d
                 else None
             ),
         )
-        return next_carry, next_carry.last
+        return (next_carry, next_phases), next_carry.last
 
     # the backward pass recomputes one block at a time: memory for one carry per block
     @functools.partial(jax.checkpoint, prevent_cse=False)
     def block_body(carry, first):
         steps = first + jnp.arange(block, dtype=jnp.int32)
-        nodes = rk4_node_signals(scenario, first, dt, block, dtype)
-        return jax.lax.scan(step_body, carry, (steps, nodes))
+        phases = phases_at(scenario, first.astype(dtype) * dt)  # exact at every block's start
+        (carry, _), samples = jax.lax.scan(step_body, (carry, phases), steps)
+        return carry, samples
 
     u0 = signals_at(scenario, zero)
     status0, margins0 = check(u0, y0)

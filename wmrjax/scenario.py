@@ -12,7 +12,6 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from wmrjax.fusion import materialize
 from wmrjax.robot import INERTIAL_FIELDS, RobotParams
 
 ESTIMATE_FACTOR = 0.8  # default controller model: 80 % of the true masses and inertias
@@ -127,22 +126,24 @@ def _edge(elapsed: Array, ramp: Array) -> tuple[Array, Array]:
     return value, rate
 
 
-def slip_at(slip: SlipProfile, t: Array, anchor: Array | None = None) -> tuple[Array, Array]:
+def slip_at(slip: SlipProfile, t: Array) -> tuple[Array, Array]:
     """Slip velocities (3,) m/s and their exact time derivatives (3,) m/s² at time t.
 
     With ramp = 0 the switch is a step in velocity that adds no impulse to the
-    acceleration. anchor: an unbatched float scalar, if any, with which the
-    terms that both outputs share are computed once (`wmrjax.fusion.materialize`).
+    acceleration.
     """
+    arg = slip.freq * t + slip.phase
+    return slip_with_phase(slip, t, jnp.sin(arg), jnp.cos(arg))
+
+
+def slip_with_phase(slip: SlipProfile, t: Array, sin: Array, cos: Array) -> tuple[Array, Array]:
+    """`slip_at` given sin and cos (3,) of the sinusoid's argument freq·t + phase at t."""
     rise, rise_rate = _edge(t - slip.t_on, slip.ramp)
     fall, fall_rate = _edge(slip.t_off - t, slip.ramp)
     window, window_rate = rise * fall, rise_rate * fall - rise * fall_rate
-    arg = slip.freq * t + slip.phase
-    base = slip.bias + slip.amp * jnp.sin(arg)
-    if anchor is not None:
-        window, base = materialize((window, base), anchor)
+    base = slip.bias + slip.amp * sin
     vel = window * base
-    acc = window_rate * base + window * slip.amp * slip.freq * jnp.cos(arg)
+    acc = window_rate * base + window * slip.amp * slip.freq * cos
     if slip.knots is None:
         return vel, acc
     knot_vel, knot_acc = _knot_profile(slip.knots, slip.knot_step, t)
@@ -185,9 +186,16 @@ def sinusoid_at(wave: Sinusoid, t: Array) -> Array:
 def target_at(target: Target, t: Array) -> tuple[Array, Array, Array]:
     """Target position (2,) m, velocity (2,) m/s and acceleration (2,) m/s² at t."""
     arg = target.freq * t + target.phase
-    pos = target.p0 + target.vel * t + target.amp * jnp.sin(arg)
-    vel = target.vel + target.amp * target.freq * jnp.cos(arg)
-    acc = -target.amp * target.freq**2 * jnp.sin(arg)
+    return target_with_phase(target, t, jnp.sin(arg), jnp.cos(arg))
+
+
+def target_with_phase(
+    target: Target, t: Array, sin: Array, cos: Array
+) -> tuple[Array, Array, Array]:
+    """`target_at` given sin and cos (2,) of the argument freq·t + phase at t."""
+    pos = target.p0 + target.vel * t + target.amp * sin
+    vel = target.vel + target.amp * target.freq * cos
+    acc = -target.amp * target.freq**2 * sin
     return pos, vel, acc
 
 

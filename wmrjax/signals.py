@@ -1,18 +1,20 @@
-"""What depends on time only: slips, disturbance and target, at one instant or on a grid.
+"""What depends on time only: slips, disturbance and target, at one instant or step by step.
 
-The rollout evaluates these signals for a whole block of steps at once, on the
-grid of RK4 nodes t, t + dt/2, t + dt, outside the recursion over the state:
-there they are one vectorised computation instead of transcendentals inside
-every stage of every step.
+Every sinusoid of a scenario (slips, disturbance, target) enters through the
+sine and cosine of its argument ω·t + φ (`Phases`). The rollout advances them
+from one RK4 node to the next by angle addition with rotations computed once
+per rollout (`Clock`), so a step costs a few multiply-adds instead of 14
+transcendentals per node; it re-anchors them exactly (`phases_at`) at the start
+of every block of steps, so the rounding of the rotations never accumulates
+over more than one block (about 1e-14 relative in float64).
 """
 
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 
-from wmrjax.scenario import Scenario, sinusoid_at, slip_at, target_at
+from wmrjax.scenario import Scenario, slip_with_phase, target_with_phase
 
 
 class TargetState(NamedTuple):
@@ -47,20 +49,87 @@ class Signals(NamedTuple):
     target: TargetState
 
 
-def signals_at(scenario: Scenario, t: Array, anchor: Array | None = None) -> Signals:
-    """The scenario's signals at time t (s); anchor: see `wmrjax.scenario.slip_at`."""
-    slip_vel, slip_acc = slip_at(scenario.slip, t, anchor)
-    disturbance = sinusoid_at(scenario.disturbance, t)
-    return Signals(t, slip_vel, slip_acc, disturbance, TargetState(*target_at(scenario.target, t)))
+class Phase(NamedTuple):
+    """sin and cos of a vector of angles, rad."""
+
+    sin: Array
+    cos: Array
 
 
-def rk4_node_signals(scenario: Scenario, first_step: Array, dt: float, n_steps: int, dtype):
-    """Signals at the RK4 nodes of steps first_step … first_step + n_steps - 1 of dt (s).
+class Phases(NamedTuple):
+    """`Phase` of each sinusoid's argument ω·t + φ at one instant.
 
-    Returns (start, middle, end): `Signals` with a leading axis n_steps, at
-    k·dt, (k + ½)·dt and (k + 1)·dt for each step k (times from integer counters).
+    Fields:
+        slip: (3,) each, of `SlipProfile`'s freq·t + phase.
+        disturbance: (2,) each, of `Sinusoid`'s.
+        target: (2,) each, of `Target`'s.
     """
-    half_steps = 2 * first_step + jnp.arange(2 * n_steps + 1, dtype=jnp.int32)
-    times = half_steps.astype(dtype) * (dt / 2)
-    grid = jax.vmap(signals_at, in_axes=(None, 0, None))(scenario, times, times[0])
-    return tuple(jax.tree.map(lambda x, i=i: x[i : i + 2 * n_steps : 2], grid) for i in range(3))
+
+    slip: Phase
+    disturbance: Phase
+    target: Phase
+
+
+def _phases(scenario: Scenario, angle) -> Phases:
+    """`Phases` of angle(freq, phase) for each sinusoid of the scenario."""
+    waves = (scenario.slip, scenario.disturbance, scenario.target)
+    angles = [angle(wave.freq, wave.phase) for wave in waves]
+    return Phases(*(Phase(jnp.sin(a), jnp.cos(a)) for a in angles))
+
+
+def phases_at(scenario: Scenario, t: Array) -> Phases:
+    """The scenario's `Phases` at time t (s), evaluated exactly."""
+    return _phases(scenario, lambda freq, phase: freq * t + phase)
+
+
+def signals_with_phases(scenario: Scenario, t: Array, phases: Phases) -> Signals:
+    """The scenario's signals at time t (s), given its `Phases` there."""
+    slip_vel, slip_acc = slip_with_phase(scenario.slip, t, *phases.slip)
+    wave, phase = scenario.disturbance, phases.disturbance
+    disturbance = wave.bias + wave.amp * phase.sin
+    target = TargetState(*target_with_phase(scenario.target, t, *phases.target))
+    return Signals(t, slip_vel, slip_acc, disturbance, target)
+
+
+def signals_at(scenario: Scenario, t: Array) -> Signals:
+    """The scenario's signals at time t (s)."""
+    return signals_with_phases(scenario, t, phases_at(scenario, t))
+
+
+class Clock(NamedTuple):
+    """The rotations of every `Phases` angle over half a step and over a whole step."""
+
+    half: Phases
+    full: Phases
+
+
+def clock(scenario: Scenario, dt: float) -> Clock:
+    """`Clock` for steps of dt (s): the `Phases` of ω·dt/2 and ω·dt."""
+    half = _phases(scenario, lambda freq, _: freq * (dt / 2))
+    return Clock(half, _phases(scenario, lambda freq, _: freq * dt))
+
+
+def advance(phases: Phases, rotation: Phases) -> Phases:
+    """`Phases` of the angles plus the rotation's, by angle addition."""
+
+    def add(a: Phase, b: Phase) -> Phase:
+        return Phase(a.sin * b.cos + a.cos * b.sin, a.cos * b.cos - a.sin * b.sin)
+
+    return Phases(*(add(a, b) for a, b in zip(phases, rotation, strict=True)))
+
+
+def rk4_nodes(
+    scenario: Scenario, step: Array, dt: float, phases: Phases, rotations: Clock, dtype
+) -> tuple[tuple[Signals, Signals, Signals], Phases]:
+    """The signals at the RK4 nodes of step `step` (int) of dt (s), and the next step's phases.
+
+    phases: the `Phases` at the step's start, k·dt; returns ((start, middle,
+    end), phases at (k + 1)·dt), the nodes at k·dt, (k + ½)·dt, (k + 1)·dt
+    (times from integer counters).
+    """
+    times = (2 * step + jnp.arange(3, dtype=jnp.int32)).astype(dtype) * (dt / 2)
+    middle, end = advance(phases, rotations.half), advance(phases, rotations.full)
+    nodes = tuple(
+        signals_with_phases(scenario, times[i], p) for i, p in enumerate((phases, middle, end))
+    )
+    return nodes, end
