@@ -12,7 +12,7 @@ from pathlib import Path
 
 import jax
 
-MIN_COMPILE_SECONDS = 0.5  # only programs that took this long to compile are stored
+MIN_COMPILE_SECONDS = 0.0  # store every program: most of the tuner's ~140 compile in < 0.5 s each
 
 
 def default_cache_dir() -> Path:

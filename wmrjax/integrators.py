@@ -4,9 +4,15 @@ from collections.abc import Callable
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 from jax import Array
 
 VectorField = Callable[[Any, Any, Any], tuple[Any, Any]]  # f(t, y, args) -> (y_dot, aux)
+
+
+RK4_NODES = (0, 1, 1, 2)  # the node (start, middle, end) each of the four stages is evaluated at
+RK4_SHIFTS = (0.0, 0.5, 0.5, 1.0)  # stage i evaluates at y + shift_i·dt·k_(i-1)
+RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)  # y(t + dt) = y + dt/6·Σ weight_i·k_i
 
 
 def rk4(f: VectorField, dt: float) -> Callable[..., tuple[Any, Any]]:
@@ -17,20 +23,30 @@ def rk4(f: VectorField, dt: float) -> Callable[..., tuple[Any, Any]]:
     sample time. step(t, y, args, nodes) passes nodes = (u0, u½, u1) to f in
     place of the times t, t + dt/2, t + dt: anything that stands for those
     instants, for example the time-only inputs already evaluated there.
+
+    The four stages are one `lax.scan` over the stage: the compiled program holds
+    f once instead of four times, which compiles about 2.5× faster (forward) and
+    3× faster (forward-mode gradient) for a few percent of run time
+    (docs/performance.md); the arithmetic and its order are those of the four
+    stages written out.
     """
 
     def axpy(a, x, y):
-        return jax.tree.map(lambda xi, yi: yi + a * xi, x, y)
+        return jax.tree.map(lambda xi, yi: yi + a.astype(xi.dtype) * xi, x, y)
 
     def step(t: Array, y, args, nodes=None):
-        start, middle, end = (t, t + dt / 2, t + dt) if nodes is None else nodes
-        k1, aux = f(start, y, args)
-        k2, _ = f(middle, axpy(dt / 2, k1, y), args)
-        k3, _ = f(middle, axpy(dt / 2, k2, y), args)
-        k4, _ = f(end, axpy(dt, k3, y), args)
-        y_next = jax.tree.map(
-            lambda yi, a, b, c, d: yi + dt / 6 * (a + 2 * b + 2 * c + d), y, k1, k2, k3, k4
-        )
-        return y_next, aux
+        nodes = (t, t + dt / 2, t + dt) if nodes is None else nodes
+        stage_nodes = jax.tree.map(lambda *at: jnp.stack([at[i] for i in RK4_NODES]), *nodes)
+
+        def stage(carry, xs):
+            total, k_previous = carry
+            node, shift, weight = xs
+            k, aux = f(node, axpy(shift * dt, k_previous, y), args)
+            return (axpy(weight, k, total), k), aux
+
+        zero = jax.tree.map(jnp.zeros_like, y)
+        coefficients = (jnp.asarray(RK4_SHIFTS), jnp.asarray(RK4_WEIGHTS))
+        (total, _), aux = jax.lax.scan(stage, (zero, zero), (stage_nodes, *coefficients))
+        return axpy(jnp.asarray(dt / 6), total, y), jax.tree.map(lambda x: x[0], aux)
 
     return step

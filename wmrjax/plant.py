@@ -1,5 +1,6 @@
 """The plant: slipping kinematics (5) and wheel dynamics (12) as one vector field."""
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
@@ -8,9 +9,22 @@ from wmrjax.robot import RobotParams, coriolis_force, mass_solve, slip_force
 from wmrjax.signals import Signals
 
 
+@jax.custom_jvp
 def heading(theta: Array, anchor: Array) -> tuple[Array, Array]:
-    """(cos θ, sin θ), computed once per use site (`wmrjax.fusion.materialize` with anchor)."""
+    """(cos θ, sin θ), computed once per use site (`wmrjax.fusion.materialize` with anchor).
+
+    Its derivative reuses the two values (d cos θ = -sin θ dθ, d sin θ = cos θ dθ)
+    rather than evaluating them again in every fused kernel of the tangents.
+    """
     return materialize((jnp.cos(theta), jnp.sin(theta)), anchor)
+
+
+@heading.defjvp
+def _heading_jvp(primals, tangents):
+    theta, anchor = primals
+    d_theta = tangents[0]
+    cos, sin = heading(theta, anchor)
+    return (cos, sin), (-sin * d_theta, cos * d_theta)
 
 
 def pose_rate(
