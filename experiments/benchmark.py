@@ -112,26 +112,27 @@ def _peak_flops() -> dict:
 
 def _step_cost(w, jax, jnp, gains, scenario, dt) -> dict:
     """XLA's counts for one RK4 step of the closed loop, one scenario: "flops" and
-    "transcendentals" (sin, cos, sqrt, rsqrt, ... evaluations), with the time signals
-    advanced from the step's start as the rollout does (`wmrjax.signals.rk4_nodes`);
-    the divergence check and the costs' bookkeeping between steps are left out."""
-    from wmrjax.integrators import rk4
-    from wmrjax.rollout import LoopState, closed_loop
-    from wmrjax.signals import clock, phases_at, rk4_nodes
+    "transcendentals" (sin, cos, sqrt, rsqrt, ... evaluations).
 
-    step = rk4(closed_loop(w.Robust(), w.PaperPlant(), w.HardSaturation()), dt)
+    Four times the counts of one evaluation of the closed loop at a node, its time
+    signals given: XLA counts a loop's body once, and a step is a scan over its four
+    stages. Left out: the angle additions that advance the signals (about 90 FLOP per
+    step), the divergence check and the bookkeeping between steps.
+    """
+    from wmrjax.rollout import LoopState, closed_loop
+    from wmrjax.signals import signals_at
+
+    field = closed_loop(w.Robust(), w.PaperPlant(), w.HardSaturation())
     zero = jnp.zeros(())
     y0 = LoopState(scenario.pose0, jnp.zeros(2), w.AdaptiveGains.zeros(), zero, zero, zero)
-    k = jnp.asarray(100, jnp.int32)
 
-    def one_step(y, phases, rotations):
-        nodes, _ = rk4_nodes(scenario, k, dt, phases, rotations, jnp.float64)
-        return step(nodes[0].t, y, (gains, scenario, w.CostConfig()), nodes)[0]
+    def stage(y, u):
+        return field(u, y, (gains, scenario, w.CostConfig()))[0]
 
-    args = (y0, phases_at(scenario, k * dt), clock(scenario, dt))
-    cost = jax.jit(one_step).lower(*args).compile().cost_analysis()
+    args = (y0, signals_at(scenario, jnp.asarray(100 * dt)))
+    cost = jax.jit(stage).lower(*args).compile().cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
-    return {k: float(cost[k]) for k in ("flops", "transcendentals")}
+    return {k: 4 * float(cost[k]) for k in ("flops", "transcendentals")}
 
 
 def _roofline() -> dict:
@@ -168,11 +169,24 @@ def _roofline() -> dict:
 
     sin_s, _ = _best_of(5, sines, x, y)
     fma_s, _ = _best_of(5, fmas, a, 0.5, 0.5)
+    xla_s, _ = _best_of(5, _xla_sine_pass(x))
     return {
         "sin_ns": sin_s / ROOFLINE_ELEMENTS * 1e9,
+        "xla_sin_ns": xla_s / ROOFLINE_ELEMENTS * 1e9,
         "fma_ns": fma_s / (ROOFLINE_ELEMENTS * FMA_CHAIN) * 1e9,
         "method": f"{method}; {ROOFLINE_ELEMENTS} elements, one core, best of 5",
     }
+
+
+def _xla_sine_pass(x):
+    """A function that runs XLA's float64 sin over x once, on the first device (compiled)."""
+    import jax
+    import jax.numpy as jnp
+
+    on_device = jax.device_put(x, jax.devices()[0])
+    sine = jax.jit(jnp.sin)
+    sine(on_device).block_until_ready()
+    return lambda: sine(on_device).block_until_ready()
 
 
 def _numba_roofline_kernels():
@@ -284,8 +298,8 @@ def _forward_one_device(size: str) -> dict:
     return {"steps_per_s": 1024 * round(t_final / 1e-3) / run_s}
 
 
-def _gradients(size: str, reverse: bool = True) -> dict:
-    """Forward-mode (and reverse) gradient of the batch-mean loss, against the forward pass."""
+def _gradients(size: str) -> dict:
+    """Forward- and reverse-mode gradients of the batch-mean loss, against the forward pass."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -313,32 +327,29 @@ def _gradients(size: str, reverse: bool = True) -> dict:
         "forward_mode_ratio": j_run / f_run,
         "forward_mode_compile_s": j_compile,
     }
-    if reverse:
-        compiled = []
-        r_compile, r_run, grad_rev = _timed(
-            jax.grad(mean_loss), theta, scenarios, compiled_out=compiled
-        )
-        memory = compiled[0].memory_analysis()
-        theta32, s32 = _cast(jax, theta, "float32"), _cast(jax, scenarios, "float32")
-        loss32, grad32 = jax.jit(jax.value_and_grad(mean_loss))(theta32, s32)
-        loss64, loss32, grad32 = float(loss64), float(loss32), np.asarray(grad32, float)
-        out |= {
-            "reverse_s": r_run,
-            "reverse_ratio": r_run / f_run,
-            "reverse_compile_s": r_compile,
-            "reverse_peak_bytes_xla": int(
-                memory.temp_size_in_bytes
-                + memory.argument_size_in_bytes
-                + memory.output_size_in_bytes
-            ),
-            "reverse_vs_forward_mode_max_rel": float(
-                np.max(np.abs(np.asarray(grad_rev) - grad_fwd) / np.abs(grad_fwd))
-            ),
-            "float32_loss_rel_diff": abs(loss32 - loss64) / abs(loss64),
-            "float32_grad_rel_diff": float(
-                np.max(np.abs(grad32 - np.asarray(grad_rev)) / np.abs(np.asarray(grad_rev)))
-            ),
-        }
+    compiled = []
+    r_compile, r_run, grad_rev = _timed(
+        jax.grad(mean_loss), theta, scenarios, compiled_out=compiled
+    )
+    memory = compiled[0].memory_analysis()
+    theta32, s32 = _cast(jax, theta, "float32"), _cast(jax, scenarios, "float32")
+    loss32, grad32 = jax.jit(jax.value_and_grad(mean_loss))(theta32, s32)
+    loss64, loss32, grad32 = float(loss64), float(loss32), np.asarray(grad32, float)
+    out |= {
+        "reverse_s": r_run,
+        "reverse_ratio": r_run / f_run,
+        "reverse_compile_s": r_compile,
+        "reverse_peak_bytes_xla": int(
+            memory.temp_size_in_bytes + memory.argument_size_in_bytes + memory.output_size_in_bytes
+        ),
+        "reverse_vs_forward_mode_max_rel": float(
+            np.max(np.abs(np.asarray(grad_rev) - grad_fwd) / np.abs(grad_fwd))
+        ),
+        "float32_loss_rel_diff": abs(loss32 - loss64) / abs(loss64),
+        "float32_grad_rel_diff": float(
+            np.max(np.abs(grad32 - np.asarray(grad_rev)) / np.abs(np.asarray(grad_rev)))
+        ),
+    }
     return out
 
 
@@ -404,7 +415,7 @@ def run(size: str) -> dict:
             r["steps_per_s"] for r in forward if r["dtype"] == "float64" and r["batch"] == batch
         )
 
-    result["gradient"] = _gradients(size, reverse=False)  # reverse: see SECTIONS
+    result["gradient"] = _gradients(size)
     print("gradient, whole loops:", result["gradient"])
     result["gradient_part_loops"] = _section_in_subprocess("gradients-part-loops", size)
     print("gradient, one dispatch per operation:", result["gradient_part_loops"])
@@ -482,10 +493,10 @@ def run(size: str) -> dict:
     }
     roofline = _roofline()
     cores = os.cpu_count() or 1
-    # one RK4 step, one scenario, one core: bound by its sines (transcendentals × sin_ns,
-    # counting every transcendental as a sin) or by its arithmetic (flops / 2 FMAs × fma_ns)
+    # one RK4 step, one scenario, one core: bound by its transcendentals (each counted as
+    # one XLA sin: an upper bound, sqrt is cheaper) or by its arithmetic (flops/2 FMAs)
     roofline |= {
-        "step_sin_bound_ns": step_cost["transcendentals"] * roofline["sin_ns"],
+        "step_sin_bound_ns": step_cost["transcendentals"] * roofline["xla_sin_ns"],
         "step_fma_bound_ns": flops / 2 * roofline["fma_ns"],
         "jax_step_ns_per_core": cores / best_rate * 1e9,
     }
@@ -510,7 +521,7 @@ def run(size: str) -> dict:
 
 SECTIONS = {  # name: (configure_cpu arguments, function of the size)
     "forward-one-device": (dict(host_devices=1), _forward_one_device),
-    # reverse mode through whole-loop kernels is many times slower: measured apart
+    # the same gradients without the whole-loop flag: which setting each transformation wants
     "gradients-part-loops": (dict(whole_loops=False), _gradients),
 }
 
@@ -561,7 +572,7 @@ def table(result: dict) -> str:
         row("  compile (s)", f"{g['forward_mode_compile_s']:.1f}")
     g = result["gradient_part_loops"]
     f64 = [r for r in result["forward"] if r["dtype"] == "float64"]
-    row("compile forward, float64 batch 1024 (s)", f"{f64[-1]['compile_s']:.1f}")
+    row(f"compile forward, float64 batch {f64[-1]['batch']} (s)", f"{f64[-1]['compile_s']:.1f}")
     row(
         "float32 vs float64: loss, gradient (rel)",
         f"{g['float32_loss_rel_diff']:.1e}, {g['float32_grad_rel_diff']:.1e}",
@@ -572,9 +583,10 @@ def table(result: dict) -> str:
     rf = result["roofline"]
     row("transcendentals per RK4 step (XLA)", f"{fl['transcendentals_per_step_per_scenario']:.0f}")
     row("float64 sin, one core (ns per element)", f"{rf['sin_ns']:.2f}")
+    row("float64 sin, XLA, one device (ns per element)", f"{rf['xla_sin_ns']:.2f}")
     row("float64 FMA, one core (ns per element)", f"{rf['fma_ns']:.3f}")
     row(
-        "per RK4 step: sin-bound ns, FMA-bound ns",
+        "per RK4 step: XLA-sin-bound ns, FMA-bound ns",
         f"{rf['step_sin_bound_ns']:.0f}, {rf['step_fma_bound_ns']:.0f}",
     )
     row("per RK4 step, JAX float64 best (ns per core)", f"{rf['jax_step_ns_per_core']:.0f}")

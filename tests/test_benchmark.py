@@ -10,7 +10,14 @@ import pytest
 
 FIELDS = {
     "forward": ["dtype", "batch", "seconds", "compile_s", "steps_per_s", "diverged"],
-    "gradient": ["batch", "forward_s", "forward_mode_s", "forward_mode_ratio"],
+    "gradient": [
+        "batch",
+        "forward_s",
+        "forward_mode_s",
+        "forward_mode_ratio",
+        "reverse_s",
+        "reverse_ratio",
+    ],
     "gradient_part_loops": [
         "batch",
         "forward_s",
@@ -53,6 +60,7 @@ FIELDS = {
     "devices": ["one_device_steps_per_s", "all_devices_steps_per_s", "speedup"],
     "roofline": [
         "sin_ns",
+        "xla_sin_ns",
         "fma_ns",
         "method",
         "step_sin_bound_ns",

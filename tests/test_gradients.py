@@ -88,3 +88,21 @@ def test_paper_layers_give_finite_gradients_that_differ_from_the_smooth_ones():
     # the variants track alike, but the printed one has no blend: its gradient differs
     assert errors["paper"] == pytest.approx(errors["smooth"], rel=0.01)
     assert not np.allclose(grads["paper"], grads["smooth"], rtol=1e-3)
+
+
+def test_heading_derivatives_are_exact_under_every_transformation():
+    from wmrjax.plant import heading
+
+    def combo(theta, anchor):
+        cos, sin = heading(theta, anchor)
+        return 2.0 * cos + 3.0 * sin**2
+
+    theta = jnp.linspace(-3.0, 3.0, 7)
+    exact = -2.0 * jnp.sin(theta) + 6.0 * jnp.sin(theta) * jnp.cos(theta)
+    grad = jax.vmap(jax.grad(combo), in_axes=(0, None))(theta, 1.0)
+    forward = jax.vmap(jax.jacfwd(combo), in_axes=(0, None))(theta, 1.0)
+    np.testing.assert_allclose(grad, exact, rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(forward, exact, rtol=1e-14, atol=1e-14)
+    second = jax.grad(jax.grad(lambda t: heading(t, 1.0)[1]))(0.4)  # d²/dθ² sin θ
+    np.testing.assert_allclose(second, -np.sin(0.4), rtol=1e-14)
+    assert jax.grad(combo, argnums=1)(0.4, 1.0) == 0.0  # the anchor only places the barrier

@@ -1,3 +1,4 @@
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -32,3 +33,51 @@ def test_rk4_returns_aux_of_first_stage():
 
     _, aux = rk4(f, 0.1)(0.3, jnp.ones(1), None)
     assert aux == 0.3
+
+
+def _written_out(f, dt, t, y, args):
+    """The four stages of RK4 written out, on a pytree state."""
+
+    def axpy(a, x, y):
+        return jax.tree.map(lambda xi, yi: yi + a * xi, x, y)
+
+    k1, aux = f(t, y, args)
+    k2, _ = f(t + dt / 2, axpy(dt / 2, k1, y), args)
+    k3, _ = f(t + dt / 2, axpy(dt / 2, k2, y), args)
+    k4, _ = f(t + dt, axpy(dt, k3, y), args)
+    total = jax.tree.map(lambda a, b, c, d: a + 2 * b + 2 * c + d, k1, k2, k3, k4)
+    return axpy(dt / 6, total, y), aux
+
+
+def _pendulum(t, y, args):
+    angle, rate = y["angle"], y["rate"]
+    return {"angle": rate, "rate": -args * jnp.sin(angle) + jnp.cos(t)}, (angle, t)
+
+
+def test_rk4_scanned_stages_match_the_stages_written_out():
+    y = {"angle": jnp.array([0.3, -1.2]), "rate": jnp.array([0.5, 2.0])}
+    got, aux = rk4(_pendulum, 0.01)(jnp.asarray(0.7), y, 9.81)
+    want, want_aux = _written_out(_pendulum, 0.01, jnp.asarray(0.7), y, 9.81)
+    for a, b in zip(jax.tree.leaves((got, aux)), jax.tree.leaves((want, want_aux)), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-15, atol=1e-15)
+
+
+def test_rk4_keeps_float32_and_differentiates_like_the_stages_written_out():
+    y32 = {"angle": jnp.array([0.3], jnp.float32), "rate": jnp.array([0.5], jnp.float32)}
+    out, _ = rk4(_pendulum, 0.01)(jnp.asarray(0.7, jnp.float32), y32, 9.81)
+    assert all(leaf.dtype == jnp.float32 for leaf in jax.tree.leaves(out))
+
+    def final_angle(gravity, step):
+        y = {"angle": jnp.array([0.3]), "rate": jnp.array([0.5])}
+        for k in range(5):
+            y, _ = step(jnp.asarray(k * 0.01), y, gravity)
+        return y["angle"][0]
+
+    scanned = lambda t, y, g: rk4(_pendulum, 0.01)(t, y, g)  # noqa: E731
+    written = lambda t, y, g: _written_out(_pendulum, 0.01, t, y, g)  # noqa: E731
+    for transform in (jax.grad, jax.jacfwd):
+        np.testing.assert_allclose(
+            transform(final_angle)(9.81, scanned),
+            transform(final_angle)(9.81, written),
+            rtol=1e-13,
+        )

@@ -7,10 +7,11 @@ step. `rollout_batch` vmaps it over scenarios, split over all devices. The
 controller, plant and saturation are objects (`wmrjax.Controller`,
 `wmrjax.Plant`, `wmrjax.Saturation`); `simulate`, `tracking_cost` and their
 `_batch` forms are one-line conveniences that take them by name. The steps are scanned in
-blocks of `BLOCK_STEPS`: a block first evaluates the time-only signals of all
-its RK4 nodes at once (`wmrjax.signals`, vectorised, outside the recursion over
-the state), then scans its steps. Blocks are checkpointed: reverse mode keeps
-one carry per block and recomputes one block at a time.
+blocks of `BLOCK_STEPS`: a block evaluates the sines and cosines of the time
+signals exactly at its start, and each step advances them to its RK4 nodes by
+angle addition (`wmrjax.signals.rk4_nodes`: no transcendental per node). Blocks
+are checkpointed: reverse mode keeps one carry per block and recomputes one
+block at a time.
 
 A rollout whose next state is unhealthy (`wmrjax.divergence.health`) is frozen
 at its last healthy state: every later sample repeats it, costs stop growing
@@ -49,7 +50,9 @@ from wmrjax.signals import Phases, Signals, clock, phases_at, rk4_nodes, signals
 from wmrjax.stiffness import step_stiffness
 from wmrjax.validation import check_call, check_component
 
-BLOCK_STEPS = 100  # steps whose time-only signals are evaluated together (and recomputed together)
+BLOCK_STEPS = (
+    100  # steps between exact evaluations of the time signals; reverse mode recomputes a block
+)
 
 
 @dataclasses.dataclass(frozen=True)
