@@ -22,7 +22,10 @@ def rk4(f: VectorField, dt: float) -> Callable[..., tuple[Any, Any]]:
     at (t, y)), so a rollout can record what the vector field computed at each
     sample time. step(t, y, args, nodes) passes nodes = (u0, u½, u1) to f in
     place of the times t, t + dt/2, t + dt: anything that stands for those
-    instants, for example the time-only inputs already evaluated there.
+    instants, for example the time-only inputs already evaluated there: three
+    pytrees of one structure, their leaves stacked into one array per leaf. f's
+    aux must be a pytree of arrays, and its y_dot must have y's structure and
+    dtypes (the stages are a scan, whose carry keeps them).
 
     The four stages are one `lax.scan` over the stage: the compiled program holds
     f once instead of four times, which compiles about 2.5× faster (forward) and

@@ -159,7 +159,8 @@ def velocity_command(
     speed_limit: m/s, if given the feedback Λe is bounded to it (`bounded_feedback`;
     for the point law its forward component only, `bounded_closing_speed`);
     kinematic_law: where h is taken, "paper" or "point" (`KINEMATIC_LAWS`);
-    pose_heading: (cos θ, sin θ) of the pose, if already computed.
+    pose_heading: (cos θ, sin θ) of the pose, if already computed; then θ = pose[2]
+    is not read, and derivatives in θ flow through pose_heading only.
     """
     if pose_heading is None:
         pose_heading = heading(pose[2], gains.kappa)

@@ -50,9 +50,7 @@ from wmrjax.signals import Phases, Signals, clock, phases_at, rk4_nodes, signals
 from wmrjax.stiffness import step_stiffness
 from wmrjax.validation import check_call, check_component
 
-BLOCK_STEPS = (
-    100  # steps between exact evaluations of the time signals; reverse mode recomputes a block
-)
+BLOCK_STEPS = 100  # steps between exact evaluations of the time signals (and per recomputation)
 
 
 @dataclasses.dataclass(frozen=True)

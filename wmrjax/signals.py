@@ -2,11 +2,12 @@
 
 Every sinusoid of a scenario (slips, disturbance, target) enters through the
 sine and cosine of its argument ω·t + φ (`Phases`). The rollout advances them
-from one RK4 node to the next by angle addition with rotations computed once
-per rollout (`Clock`), so a step costs a few multiply-adds instead of 14
-transcendentals per node; it re-anchors them exactly (`phases_at`) at the start
-of every block of steps, so the rounding of the rotations never accumulates
-over more than one block (about 1e-14 relative in float64).
+from a step's start to its middle and end nodes by angle addition, with
+rotations computed once per rollout (`Clock`), so a node costs a few
+multiply-adds instead of 12 transcendentals. It re-anchors them exactly
+(`phases_at`) at the start of every block of steps, so the rounding of the
+rotations never accumulates over more than one block (about 1e-14 relative in
+float64).
 """
 
 from typing import NamedTuple
