@@ -180,7 +180,12 @@ def with_knots(scenario: Scenario, count: int, step: float, values=None) -> Scen
 
 def sinusoid_at(wave: Sinusoid, t: Array) -> Array:
     """Value of a `Sinusoid` at time t."""
-    return wave.bias + wave.amp * jnp.sin(wave.freq * t + wave.phase)
+    return sinusoid_with_phase(wave, jnp.sin(wave.freq * t + wave.phase))
+
+
+def sinusoid_with_phase(wave: Sinusoid, sin: Array) -> Array:
+    """`sinusoid_at` given sin (2,) of the argument freq·t + phase at t."""
+    return wave.bias + wave.amp * sin
 
 
 def target_at(target: Target, t: Array) -> tuple[Array, Array, Array]:

@@ -15,7 +15,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
-from wmrjax.scenario import Scenario, slip_with_phase, target_with_phase
+from wmrjax.scenario import Scenario, sinusoid_with_phase, slip_with_phase, target_with_phase
 
 
 class TargetState(NamedTuple):
@@ -86,8 +86,7 @@ def phases_at(scenario: Scenario, t: Array) -> Phases:
 def signals_with_phases(scenario: Scenario, t: Array, phases: Phases) -> Signals:
     """The scenario's signals at time t (s), given its `Phases` there."""
     slip_vel, slip_acc = slip_with_phase(scenario.slip, t, *phases.slip)
-    wave, phase = scenario.disturbance, phases.disturbance
-    disturbance = wave.bias + wave.amp * phase.sin
+    disturbance = sinusoid_with_phase(scenario.disturbance, phases.disturbance.sin)
     target = TargetState(*target_with_phase(scenario.target, t, *phases.target))
     return Signals(t, slip_vel, slip_acc, disturbance, target)
 
