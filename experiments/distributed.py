@@ -79,7 +79,8 @@ def tuner_step(scenarios, t_final: float) -> dict[str, np.ndarray]:
     from tuning.config import TuneConfig
     from tuning.gradient import loss_and_grad
     from tuning.objective import Batch, batch_costs, reference_settings
-    from tuning.run import controller_of, objective_of
+    from tuning.preflight import controller_of
+    from tuning.run import objective_of
     from wmrjax.devices import replicate, whole
 
     config = TuneConfig(t_final=t_final, error_start=t_final / 2).checked()

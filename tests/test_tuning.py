@@ -553,9 +553,16 @@ def test_tune_is_a_library_function_on_the_users_objects(tmp_path):
         plots=False,
         out=str(tmp_path),
         compile_cache=False,
-    ).with_presets()
+    )
     controller = w.FeedbackLinearization(kinematic_law="point")
-    result = tune(config, controller, w.Gains.paper())
+    result = tune(config, controller, w.Gains.paper(), plant=w.LagrangianPlant())
+    saved = json.loads((tmp_path / "config.json").read_text())  # what ran, by name
+    assert (saved["controller"], saved["kinematic_law"], saved["adaptation"]) == (
+        "fl",
+        "point",
+        None,
+    )
+    assert saved["plant"] == "lagrangian" and result["fl_initial_gains"] is None
     assert result["controller"] == repr(controller)
     assert result["rollouts"]["controller"] == {
         "type": "FeedbackLinearization",

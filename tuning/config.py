@@ -21,6 +21,7 @@ from wmrjax.saturation import SATURATIONS
 from wmrjax.scenario import SampleRanges
 
 VERSION = 2  # of config.json; 1: the files from before it had one
+OBJECT = "object:"  # config.json's prefix of an object given to tune() that has no name
 METHODS = ("gradient", "cmaes", "both")
 ROBUST = ("none", "adversarial")
 
@@ -162,6 +163,11 @@ class TuneConfig:
         default_text="none: the distribution of ranges",
         metavar="FILE",
     )
+    accept_failed_identification: bool = option(
+        False,
+        "--scenario: tune for an identified.json that python -m tuning.identify marked failed "
+        "(its fit does not explain its log; refused without this flag)",
+    )
     scenario_spread: float = option(
         1.0, "--scenario: the standard deviation of the draws, in standard errors"
     )
@@ -249,7 +255,10 @@ class TuneConfig:
         True, "compiled code kept on disk (wmrjax.compile_cache)", cli=False
     )
     out: str | None = option(
-        None, "output directory", default_text="a fresh ./wmrjax-runs/<timestamp>", metavar="DIR"
+        None,
+        "output directory; one that holds files is refused unless --resume or --overwrite",
+        default_text="a fresh ./wmrjax-runs/tune-<time>",
+        metavar="DIR",
     )
     version: int = option(VERSION, "the version of this format", cli=False)
 
@@ -331,6 +340,8 @@ def _problem(config: "TuneConfig") -> str | None:
         unknown = sorted(set(config.export.split(",")) - set(FORMATS))
         if unknown:
             return f"--export takes a comma-separated list of {list(FORMATS)}, got {unknown}"
+    if config.accept_failed_identification and config.scenario is None:
+        return "--accept-failed-identification needs --scenario"
     if config.robust == "adversarial" and config.method != "gradient":
         return f"--robust adversarial needs --method gradient, got --method {config.method}"
     for name in (
@@ -379,6 +390,12 @@ def check_value(name: str, value) -> str | None:
     field = FIELDS[name]
     if value is None:
         return None if field.default is None or name == "out" else f"{name} cannot be null"
+    if isinstance(value, str) and value.startswith(OBJECT):
+        return (
+            f"{name} was {value[len(OBJECT) :]}, an object given to tuning.run.tune that has "
+            "no name to rebuild it from: continue the run from a script, with "
+            "tune(config, controller, plant=..., saturation=..., resume=True)"
+        )
     kind = base_type(field)
     allowed = (int, float) if kind is float else kind
     if not isinstance(value, allowed) or (isinstance(value, bool) and kind is not bool):

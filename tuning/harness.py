@@ -48,17 +48,18 @@ def _legend(method: str) -> str:
         "the initial gains); heldout = the held-out objective of the gains shown, every "
         "--eval-every; div = training scenarios that diverged; then the gains the method "
         "would return now (the gradient tuner: the running mean of its iterates once "
-        "averaging starts) and the time since the start"
+        "averaging starts), the time since the start and the time left at this pace"
     )
 
 
-def _progress(method: str, row: dict, names) -> str:
+def _progress(method: str, row: dict, names, left_s: float) -> str:
     gains = " ".join(f"{n}={row[n]:.3g}" for n in names)
     held = f" heldout {row['heldout_loss']:.4f}" if "heldout_loss" in row else ""
     grad = "" if np.isnan(row["grad_norm"]) else f" |g| {row['grad_norm']:.2e}"
     return (
         f"[{method}] it {row['iteration']:3d} loss {row['loss']:.4f}{held}{grad} "
-        f"div {row['diverged']} skip {row['skipped']} | {gains} | {row['elapsed_s']:.1f}s"
+        f"div {row['diverged']} skip {row['skipped']} | {gains} | {row['elapsed_s']:.1f}s, "
+        f"~{left_s:.0f}s left"
     )
 
 
@@ -122,7 +123,8 @@ def run(
         row["elapsed_s"] = elapsed0 + time.perf_counter() - clock
         row.update(space.columns(theta))
         history.append(row)
-        log(_progress(method.name, row, space.names()))
+        pace = (time.perf_counter() - clock) / (it + 1 - start)  # s per iteration, this run
+        log(_progress(method.name, row, space.names(), pace * (iterations - it - 1)))
         if checkpoint_every and (it + 1) % checkpoint_every == 0:
             _save(path, {"state": state, "iteration": it + 1, "history": history, "best": best})
     return Run(method.params(state), history, best)

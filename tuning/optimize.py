@@ -24,7 +24,6 @@ dt/4. Everything is written to --out. The options are the fields of
 
 import argparse
 import dataclasses
-import datetime
 import json
 import sys
 from pathlib import Path
@@ -32,12 +31,22 @@ from pathlib import Path
 import jax
 
 from tuning import config as settings
+from tuning.cli import (
+    AFTER_RUN_FAILED,
+    DONE,
+    EXIT_HELP,
+    FALLBACK,
+    OutputDirError,
+    add_quiet_flag,
+    output_dir,
+)
 from tuning.config import LIMIT_DEPENDENT, TuneConfig, flag
 from wmrjax.compile_cache import add_compile_cache_flag, enable_compile_cache
 from wmrjax.devices import configure_cpu
 from wmrjax.scenario import SampleRanges
 
-EPILOG = """\
+EPILOG = (
+    """\
 files written to --out:
   config.json              every setting of the run: a valid --config file, read by --resume
   result.json              every held-out metric before and after, per scenario and on average,
@@ -49,7 +58,8 @@ files written to --out:
                            gains_cmaes.json as well with --method both; after a
                            fallback (below) gains_final.json: the tuner's own final ones
   gains.yaml, gains_ros2.yaml   with --export yaml,ros2: the returned gains as YAML and as a
-                           ROS 2 parameter file, units in comments (wmrjax.export)
+                           ROS 2 parameter file, units in comments (wmrjax.export);
+                           written after result.json and history.csv, as the plots are
   checkpoint_<method>.pkl  the optimiser state, every --checkpoint-every iterations
   loss_curves.png, paper_tracking_<method>.png, metric_changes_<method>.png   unless --no-plots
 
@@ -60,8 +70,10 @@ held-out loss among those evaluated every --eval-every steps (the initial gains 
 them), with a WARNING and result.json's "selection" saying which. A WARNING also names
 every held-out mean (at dt/4) that the returned gains make worse.
 
-exit status: 0 done; 2 a usage error (nothing run); 3 done, but a tuner ended worse
-than it started on the held-out loss, so its gains are that fallback; 1 an error.
+"""
+    + EXIT_HELP
+    + """
+  When both 3 and 5 apply, the status is 5.
 
 config file (--config FILE): a JSON object with any of the keys of config.json (the
 fields of tuning.config.TuneConfig: the options' names with "_" for "-", e.g. "t_final",
@@ -72,6 +84,7 @@ fields of tuning.config.TuneConfig: the options' names with "_" for "-", e.g. "t
 Options given on the command line override the file; its "out", if any, is ignored
 (the output directory comes from --out only).
 """
+)
 
 
 def _help(field: dataclasses.Field) -> str:
@@ -123,6 +136,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="continue the run in --out from its checkpoint, with its config.json",
     )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="write into a --out that holds files: first remove the files a tuning run "
+        "writes there (nothing else); without it such a --out is refused",
+    )
+    add_quiet_flag(p)
     return p
 
 
@@ -172,10 +192,17 @@ def _read_config(
 
 
 def parse_args(argv=None, parser: argparse.ArgumentParser | None = None) -> TuneConfig:
-    """Defaults < --config file < command line; or, with --resume, the run's config.json.
+    """Defaults < --config file < command line; or, with --resume, the run's config.json;
+    with the presets applied (`TuneConfig.checked`).
 
     Every problem ends in `parser.error`: one "error:" line and exit status 2.
     """
+    return read_config(argv, parser).checked()
+
+
+def read_config(argv=None, parser: argparse.ArgumentParser | None = None) -> TuneConfig:
+    """`parse_args` before the presets: a setting not given is None where a preset
+    fills it (so a controller setting given can be told from one filled in)."""
     parser = parser or build_parser()
     first, _ = parser.parse_known_args(argv)
     if first.config:
@@ -197,21 +224,15 @@ def parse_args(argv=None, parser: argparse.ArgumentParser | None = None) -> Tune
         )
     config = dataclasses.replace(config, ranges=_ranges(parser, config.ranges))
     try:
-        return config.checked()
+        config.checked()
     except ValueError as exc:
         parser.error(str(exc))
-
-
-def _out_dir(config: TuneConfig) -> Path:
-    if config.out:
-        return Path(config.out)
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    return Path("wmrjax-runs") / stamp
+    return config
 
 
 def _controller(parser: argparse.ArgumentParser, config: TuneConfig):
     """The controller of --controller and its options; a bad one is a usage error."""
-    from tuning.run import controller_of
+    from tuning.preflight import controller_of
 
     try:
         return controller_of(config)
@@ -240,42 +261,46 @@ def main(argv=None, controller=None) -> dict:
     """Run the tuner with the command line argv (default: sys.argv); returns result.json's dict.
 
     controller: a `wmrjax.Controller` object to tune instead of --controller's (for a
-    script that defines its own; config.json then records its repr, and --resume
-    needs the same object again).
+    script that defines its own; config.json then records its name, or its repr if it
+    has none, and --resume needs the same object again). Every setting is checked
+    before the first rollout: a problem is a usage error, with nothing written.
     """
     parser = build_parser()
-    config = parse_args(argv, parser)
-    resume = parser.parse_known_args(argv)[0].resume
-    if controller is not None:
-        config = dataclasses.replace(config, controller=repr(controller))
-    elif ".py:" in config.controller:  # a user's file: found again from any directory
+    config = read_config(argv, parser)
+    args = parser.parse_known_args(argv)[0]
+    if controller is None and ".py:" in config.controller:  # found again from any directory
         where, _, name = config.controller.rpartition(":")
         config = dataclasses.replace(config, controller=f"{Path(where).resolve()}:{name}")
-    config = dataclasses.replace(config, out=str(_out_dir(config)))
+    out = Path(config.out) if config.out else None
     configure_cpu(strict=False)  # every core a device, whole loops as one kernel; before any array
     jax.config.update("jax_enable_x64", not config.float32)
     if config.compile_cache:
         enable_compile_cache()
-    from tuning.run import tune  # after the precision is set
+    from tuning.preflight import preflight
+    from tuning.run import RUN_FILES, tune  # after the precision is set
 
     controller = controller or _controller(parser, config)
     params0 = _initial_params(parser, config.init_gains, controller)
-    out = Path(config.out)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        parser.error(f"--out {out}: cannot create the directory ({exc.strerror})")
+        preflight(config, controller, params0)
+        out = output_dir(out, "tune", RUN_FILES, overwrite=args.overwrite, resume=args.resume)
+    except (ValueError, OutputDirError) as exc:
+        parser.error(str(exc))
+    config = dataclasses.replace(config, out=str(out))
     print(f"output directory: {out.resolve()}", flush=True)
-    result = tune(config, controller, params0, resume=resume)
+    result = tune(
+        config, controller, params0, resume=args.resume, overwrite=args.overwrite, quiet=args.quiet
+    )
     print(f"done in {result['wall_time_s']:.1f} s; results in {out.resolve()}")
     return result
 
 
 def exit_status(result: dict) -> int:
-    """0, or tuning.run.WORSE_THAN_START when a tuner ended worse than it started."""
-    from tuning.run import WORSE_THAN_START
-
-    return WORSE_THAN_START if result["worse_than_start"] else 0
+    """The exit status of a run (tuning.cli): AFTER_RUN_FAILED when an export or plot
+    failed, else FALLBACK when a tuner ended worse than it started, else DONE."""
+    if result.get("after_run_failures"):
+        return AFTER_RUN_FAILED
+    return FALLBACK if result["worse_than_start"] else DONE
 
 
 if __name__ == "__main__":

@@ -12,8 +12,9 @@ import numpy as np
 import optax
 
 from tuning.adversary import slip_adversary, starting_points
+from tuning.cli import AFTER_RUN_FAILED, FALLBACK, output_dir
 from tuning.cmaes import cmaes_method
-from tuning.config import TuneConfig
+from tuning.config import OBJECT, TuneConfig
 from tuning.evaluation import (
     METRICS,
     compare,
@@ -42,6 +43,7 @@ from tuning.outputs import (
     write_history,
     write_json,
 )
+from tuning.preflight import box_warnings, check_precision, preflight, recorded
 from wmrjax import (
     Controller,
     CostConfig,
@@ -59,20 +61,24 @@ from wmrjax.devices import replicate
 from wmrjax.export import export_all
 from wmrjax.identify import draws_around, load_identified
 from wmrjax.plants import PLANTS, Plant
-from wmrjax.registry import build_controller
 from wmrjax.saturation import SATURATIONS, Saturation
 
 DT_CHECK_TOLERANCE = 0.02  # relative change of an average metric at dt/4 that flags an artefact
 REACH_TOLERANCE = 0.02  # the comparison also times "within 2 % of the other's best"
-WORSE_THAN_START = 3  # exit status of a run whose tuner ended worse than it started
-
-
-def controller_of(config: TuneConfig) -> Controller:
-    """The controller of a config: `controller` with the options among its fields (the
-    robust controller's adaptation and kinematic_law)."""
-    return build_controller(
-        config.controller, adaptation=config.adaptation, kinematic_law=config.kinematic_law
-    )
+WORSE_THAN_START = FALLBACK  # exit status of a run whose tuner ended worse than it started
+RUN_FILES = (  # what a run writes into its directory (tuning.cli.output_dir's --overwrite)
+    "config.json",
+    "result.json",
+    "history.csv",
+    "gains*.json",
+    "gains.yaml",
+    "gains_ros2.yaml",
+    "checkpoint_*.pkl",
+    "checkpoint_*.tmp",
+    "loss_curves.png",
+    "paper_tracking_*.png",
+    "metric_changes_*.png",
+)
 
 
 def objective_of(
@@ -88,10 +94,19 @@ def objective_of(
         dt=config.dt,
         t_final=config.t_final,
         controller=controller,
-        plant=plant or PLANTS[config.plant],
-        saturation=saturation or SATURATIONS[config.saturation],
+        plant=plant or _registered("plant", config.plant, PLANTS),
+        saturation=saturation or _registered("saturation", config.saturation, SATURATIONS),
     )
     return Objective(cost, settings, weights, Floors(), controller.space())
+
+
+def _registered(name: str, value: str, registry: dict):
+    """registry[value], or a ValueError for a name that config.json recorded as an object."""
+    if value.startswith(OBJECT):
+        raise ValueError(
+            f"config.{name} was {value[len(OBJECT) :]}, an object: pass it again as {name}="
+        )
+    return registry[value]
 
 
 def limited(config, scenarios: Scenario) -> Scenario:
@@ -221,7 +236,9 @@ def scenario_sets(
         names, heldout = heldout_set(heldout_seed, config.heldout_size, ranges)
         pool = sample_scenarios(pool_key, config.pool_size, ranges)
     else:
-        scenario, spread = load_identified(config.scenario)
+        scenario, spread = load_identified(
+            config.scenario, accept_failed=config.accept_failed_identification
+        )
         pool = draws_around(scenario, spread, pool_key, config.pool_size, config.scenario_spread)
         names, heldout = ["identified"], stack_scenarios([scenario])
         if config.heldout_size:
@@ -285,12 +302,12 @@ def _format_worst(report: dict) -> str:
     return "\n".join(lines)
 
 
-def _format_baseline(fl: dict, names: list[str], gains: str) -> str:
-    """The baseline, FL with `gains` (their description), on the held-out set, in one line."""
+def _format_baseline(fl: dict, names: list[str]) -> str:
+    """The baseline, FL with the initial gains, on the held-out set, in one line."""
     lost = int(np.sum(fl["diverged"]))
     torque, error = (mean_of_defined(fl[m]) for m in ("rms_torque", "whole_error"))
     return (
-        f"baseline: feedback linearization (FL) with {gains} diverges on {lost} of "
+        f"baseline: feedback linearization (FL) with the initial gains diverges on {lost} of "
         f"{len(names)} held-out scenarios; over their healthy windows, RMS torque "
         f"{torque:.4g} N·m, ∫‖e‖²dt {error:.4g} m²·s"
     )
@@ -304,6 +321,8 @@ def _format_scenarios(report: dict) -> str:
     for name, row in report["per_scenario"].items():
         cells = " ".join(f"{row[m]['before']:10.4g}->{row[m]['after']:<10.4g}" for m in METRICS)
         lines.append(f"  {name:18s} {cells}{'  DIVERGED' if row['diverged']['after'] else ''}")
+    if any(name.endswith("*") for name in report["per_scenario"]):
+        lines.append("  * a named scenario outside the ranges of wmrjax.SampleRanges()")
     return "\n".join(lines)
 
 
@@ -329,14 +348,11 @@ def _dt_check(coarse: dict, fine: dict) -> dict:
     }
 
 
-def _baseline(config, objective: Objective, params0, heldout) -> tuple[dict, str]:
-    """FL's held-out metrics, with params0 if they are `Gains`, else `Gains.paper()`."""
-    gains, label = (params0, "the initial gains")
-    if not isinstance(params0, Gains):
-        gains, label = Gains.paper(), "Gains.paper()"
+def _baseline(config, objective: Objective, gains: Gains, heldout) -> dict:
+    """FL's held-out metrics with the robust controller's initial gains."""
     fl = FeedbackLinearization(kinematic_law=config.kinematic_law)
     settings = objective.settings._replace(controller=fl)
-    return user_metrics(costs_of(gains, heldout, objective, settings)), label
+    return user_metrics(costs_of(gains, heldout, objective, settings))
 
 
 def tune(
@@ -347,33 +363,54 @@ def tune(
     plant: Plant | None = None,
     saturation: Saturation | None = None,
     resume: bool = False,
+    overwrite: bool = False,
+    quiet: bool = False,
 ) -> dict:
     """Tune `controller` from params0 (default: its `default_params()`) as `config` says;
     write config.json and everything else to `config.out`; return what result.json holds.
 
-    config: a `TuneConfig` (checked here, `TuneConfig.checked`: ValueError naming the
-    first bad setting); plant, saturation: your own objects in place of the config's
-    named ones; resume: continue from the checkpoints in config.out. Set the precision
-    (jax_enable_x64, `config.float32`) before calling.
+    **Arguments:**
+    - config: a `TuneConfig`, with its presets applied here (`TuneConfig.checked`);
+      a controller setting (adaptation, kinematic_law) left None takes the preset.
+    - plant, saturation: your own objects in place of the config's named ones.
+    - resume: continue from the checkpoints in config.out; overwrite: write into a
+      config.out that holds files, removing the files a run writes (`RUN_FILES`) first.
+    - quiet: no line per step.
+
+    Before anything is written or run, a ValueError names the first setting that
+    cannot run (`tuning.preflight`; a precision other than config.float32's: set
+    jax_enable_x64 before calling), or a config.out that holds files. config.json
+    records the objects that ran (`tuning.preflight.recorded`). The results
+    (result.json, history.csv, gains.json) are written before the steps after them
+    (--export, plots); a failure of those is a WARNING and result["after_run_failures"].
     """
     started = time.perf_counter()
+    check_precision(config)
+    params0 = controller.default_params() if params0 is None else params0
+    preflight(config, controller, params0)
     config = config.checked()
     if config.out is None:
         raise ValueError("config.out: the output directory, is needed")
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "config.json", config.to_dict())
-    params0 = controller.default_params() if params0 is None else params0
-    controller.check_params(params0)
     objective = objective_of(config, controller, plant, saturation)
+    config = recorded(config, controller, objective.settings.plant, objective.settings.saturation)
+    out = output_dir(config.out, "tune", RUN_FILES, overwrite=overwrite, resume=resume)
+    write_json(out / "config.json", config.to_dict())
     space = objective.space
     box = space.box() if config.bounds else None
+    warnings = [f"WARNING: {line}" for line in (box_warnings(space, params0) if box else [])]
+    for warning in warnings:
+        print(warning, flush=True)
     theta0 = space.to_vector(params0)
     theta0 = replicate(theta0 if box is None else jnp.clip(theta0, *box))  # compile once
     params0 = space.to_params(theta0)
     heldout_seed = config.seed + 1000 if config.heldout_seed is None else config.heldout_seed
     ranges = SampleRanges(**{k: tuple(v) for k, v in config.ranges.items()})
     names, heldout, pool = scenario_sets(config, ranges, heldout_seed)
+    print(
+        f"evaluating the initial parameters on {len(names)} held-out scenarios (at dt and "
+        f"dt/4) and {config.pool_size} training scenarios (at dt/4)",
+        flush=True,
+    )
     fine_settings = reference_settings(objective.settings)  # also the dt/4 check's step
     reference = costs_of(params0, heldout, objective, fine_settings)
     train_batch = _training_batches(config, pool, params0, objective)
@@ -391,8 +428,10 @@ def tune(
     train_loss_before = float(train_loss(theta0))
     before = heldout_eval(theta0)
     print(f"before: held-out loss {before['heldout_loss']:.4f}", flush=True)
-    fl_before, fl_gains = _baseline(config, objective, params0, heldout)
-    print(_format_baseline(fl_before, names, fl_gains), flush=True)
+    fl_before = None  # the paper's baseline: only beside the paper's robust law
+    if isinstance(controller, Robust):
+        fl_before = _baseline(config, objective, params0, heldout)
+        print(_format_baseline(fl_before, names), flush=True)
 
     histories, finals, bests = {}, {}, {}
     for method, iterations in _methods(config, objective, box, pool, ranges):
@@ -407,13 +446,12 @@ def tune(
             checkpoint_every=config.checkpoint_every,
             out_dir=out,
             resume=resume,
+            log=_silent if quiet else print,
         )
         histories[method.name], finals[method.name], bests[method.name] = history, theta, best
 
     fine_before = user_metrics(reference)
-    paper = scenario_at(heldout, 0)  # the paper's, or --scenario's
-    paper_before = paper_run(params0, paper, objective.settings) if config.plots else None
-    results, warnings = {}, []
+    results, returned, fine_reports = {}, {}, {}
     for name, final in finals.items():
         final_eval = heldout_eval(final)
         selection = select(final_eval["heldout_loss"], before["heldout_loss"], bests[name])
@@ -445,29 +483,11 @@ def tune(
             "wall_time_s": histories[name][-1]["elapsed_s"],
             "skipped_updates": histories[name][-1]["skipped"],
         }
-        stem = "gains" if name == _primary(finals) else f"gains_{name}"
+        returned[name], fine_reports[name] = params, fine_report
+        stem = _stem(name, finals)
         space.save(params, out / f"{stem}.json")
-        if config.export and stem == "gains":
-            header = f"tuned by wmrjax ({name}) on {time.strftime('%Y-%m-%d')}; {config.out}"
-            units = None if isinstance(controller, Robust) else {}  # Gains' units: robust only
-            export_all(
-                space.to_dict(params),
-                out,
-                config.export,
-                node=config.ros_node,
-                header=header,
-                comments=units,
-            )
         if selection["fallback"]:  # the tuner's own final gains, for a user who wants them
             space.save(space.to_params(final), out / f"{stem}_final.json")
-        if config.plots:
-            plot_paper_tracking(
-                out / f"paper_tracking_{name}.png",
-                paper_before,
-                paper_run(params, paper, objective.settings),
-                "paper scenario (Section 4)" if config.scenario is None else config.scenario,
-            )
-            plot_metric_changes(out / f"metric_changes_{name}.png", fine_report, METRICS)
         print(
             f"[{name}] held-out loss {before['heldout_loss']:.4f} -> {after['heldout_loss']:.4f} "
             f"({100 * results[name]['heldout_loss_change']:+.1f} %)"
@@ -485,12 +505,11 @@ def tune(
     if len(finals) == 2:
         comparison = compare_tuners(histories)
         print(_format_comparison(comparison))
-    for warning in warnings:
-        print(warning)
 
     result = {
         "worse_than_start": any(r["selection"]["fallback"] for r in results.values()),
         "warnings": warnings,
+        "after_run_failures": [],
         "controller": repr(controller),
         "initial_gains": space.to_dict(params0),
         "objective": {
@@ -499,8 +518,9 @@ def tune(
             "cost": objective.cost._asdict(),
         },
         "heldout_scenarios": names,
-        "fl_initial_gains": {m: mean_of_defined(v) for m, v in fl_before.items()},
-        "fl_gains": fl_gains,  # "the initial gains", or Gains.paper() for another controller
+        "fl_initial_gains": (  # None: the baseline belongs to the robust controller
+            None if fl_before is None else {m: mean_of_defined(v) for m, v in fl_before.items()}
+        ),
         "methods": results,
         "comparison": comparison,
         "wall_time_s": time.perf_counter() - started,
@@ -519,9 +539,80 @@ def tune(
     }
     write_json(out / "result.json", result)
     write_history(out / "history.csv", histories)
-    if config.plots:
-        plot_losses(out / "loss_curves.png", histories)
+    steps = _after_run(
+        config, out, controller, objective, heldout, params0, returned, fine_reports, histories
+    )
+    failures = [f"{what} failed: {exc!r}" for what, exc in steps if exc is not None]
+    if failures:
+        result["after_run_failures"] = failures
+        result["warnings"] += [
+            f"WARNING: {failure}; the results are written (result.json, history.csv, "
+            f"gains.json), and `python -m tuning.optimize` exits with status {AFTER_RUN_FAILED}"
+            for failure in failures
+        ]
+        write_json(out / "result.json", result)
+    for warning in result["warnings"]:
+        print(warning)
     return result
+
+
+def _silent(line: str) -> None:
+    del line
+
+
+def _stem(name: str, finals: dict) -> str:
+    """The file stem of a method's gains: gains for the primary method, else gains_<name>."""
+    return "gains" if name == _primary(finals) else f"gains_{name}"
+
+
+def _after_run(
+    config, out: Path, controller, objective, heldout, params0, returned, reports, histories
+):
+    """The steps after the results are written, each tried even if another failed: the
+    export of the primary method's gains and the plots; [(what, exception or None)]."""
+    steps = []
+
+    def attempt(what: str, step) -> None:
+        try:
+            step()
+            steps.append((what, None))
+        except Exception as exc:  # the results are written: report the step, lose nothing
+            steps.append((what, exc))
+
+    space, primary = objective.space, _primary(returned)
+    if config.export:
+        header = f"tuned by wmrjax ({primary}) on {time.strftime('%Y-%m-%d')}; {config.out}"
+        units = None if isinstance(controller, Robust) else {}  # Gains' units: robust only
+        attempt(
+            f"--export {config.export}",
+            lambda: export_all(
+                space.to_dict(returned[primary]),
+                out,
+                config.export,
+                node=config.ros_node,
+                header=header,
+                comments=units,
+            ),
+        )
+    if config.plots:
+        attempt(
+            "the plots",
+            lambda: _plots(config, out, objective, heldout, params0, returned, reports, histories),
+        )
+    return steps
+
+
+def _plots(config, out: Path, objective, heldout, params0, returned, reports, histories) -> None:
+    """The loss curves; the paper scenario tracked before and after, and the metric
+    changes, per method."""
+    plot_losses(out / "loss_curves.png", histories)
+    paper = scenario_at(heldout, 0)  # the paper's, or --scenario's
+    title = "paper scenario (Section 4)" if config.scenario is None else config.scenario
+    before = paper_run(params0, paper, objective.settings)
+    for name, params in returned.items():
+        after = paper_run(params, paper, objective.settings)
+        plot_paper_tracking(out / f"paper_tracking_{name}.png", before, after, title)
+        plot_metric_changes(out / f"metric_changes_{name}.png", reports[name], METRICS)
 
 
 def select(final_loss: float, initial_loss: float, best: Best) -> dict:

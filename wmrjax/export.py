@@ -61,6 +61,24 @@ def export(
     lines at the top of the YAML files. JSON holds neither comments nor header.
     A bad name, value, node, comment or format raises ValueError, and nothing is written.
     """
+    text = _text(params, format, node=node, comments=comments, header=header)
+    Path(path).write_text(text, encoding="utf-8")
+
+
+def check_exportable(
+    params: dict, formats: str | Iterable[str] = FORMATS, *, node: str = "wmrjax_controller"
+) -> None:
+    """Raise the ValueError that `export` would raise for params in any of formats
+    (a name, value or node that the format cannot hold), and write nothing: a tool
+    checks its export before a long run rather than after it."""
+    for format in _formats(formats):
+        _text(params, format, node=node)
+
+
+def _text(
+    params, format: str, *, node: str = "wmrjax_controller", comments=None, header=None
+) -> str:
+    """The file's text, or a ValueError naming what the format cannot hold."""
     _check_format(format)
     if not isinstance(params, dict) or not params:
         raise ValueError(f"params must be a non-empty dict (as to_dict gives), got {params!r}")
@@ -87,7 +105,7 @@ def export(
                 )
             lines += [f"{_key(node)}:", "  ros__parameters:", *_lines(params, 4, comments)]
         text = "\n".join(lines) + "\n"
-    Path(path).write_text(text, encoding="utf-8")
+    return text
 
 
 def export_all(
@@ -96,18 +114,16 @@ def export_all(
     """Write params into out_dir (created if missing) under `FILE_NAMES`; the paths written.
 
     formats: format names, or one comma-separated string ("json,yaml,ros2");
-    kw: `export`'s node, comments and header.
+    kw: `export`'s node, comments and header. Every file's text is made before the
+    first is written, so a ValueError leaves none behind.
     """
-    if isinstance(formats, str):
-        formats = [f.strip() for f in formats.split(",")]
-    formats = list(dict.fromkeys(formats))
-    for format in formats:
-        _check_format(format)
+    formats = _formats(formats)
+    texts = [_text(params, format, **kw) for format in formats]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / FILE_NAMES[format] for format in formats]
-    for format, path in zip(formats, paths, strict=True):
-        export(params, path, format, **kw)
+    for text, path in zip(texts, paths, strict=True):
+        path.write_text(text, encoding="utf-8")
     return paths
 
 
@@ -135,6 +151,16 @@ def load_exported(path: str | os.PathLike) -> dict:
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
     return data
+
+
+def _formats(formats: str | Iterable[str]) -> list[str]:
+    """Format names, without repeats, from a list or one comma-separated string; checked."""
+    if isinstance(formats, str):
+        formats = [f.strip() for f in formats.split(",")]
+    formats = list(dict.fromkeys(formats))
+    for format in formats:
+        _check_format(format)
+    return formats
 
 
 def _check_format(format: str) -> None:

@@ -170,6 +170,19 @@ class ParamSpace:
             offset += count
         return np.concatenate(out)
 
+    def outside_box(self, params) -> list[tuple[str, float, float, float]]:
+        """(entry name, value, low, high) of each entry of params outside its bounds, in
+        natural units (`names()` order); [] when all are inside."""
+        leaves = self.treedef.flatten_up_to(params)
+        out = []
+        for domain, leaf in zip(self.domains, leaves, strict=True):
+            out += [(domain.low, domain.high, float(v)) for v in np.ravel(np.asarray(leaf))]
+        return [
+            (name, value, low, high)
+            for name, (low, high, value) in zip(self.names(), out, strict=True)
+            if not low <= value <= high
+        ]
+
     def check(self, params, what: str = "params") -> None:
         """Raise ValueError naming the leaf if params does not fit: structure, shapes, domain.
 

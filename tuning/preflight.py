@@ -1,0 +1,130 @@
+"""What a tuning run checks before its first rollout, and what config.json records of
+the objects it was given.
+
+`preflight` raises the ValueError of the first setting that cannot work with the
+controller and its parameters (a usage error of `python -m tuning.optimize`), so
+that nothing fails after a long run. `recorded` gives the config as config.json
+holds it: the names of the controller, plant and saturation that ran, so that
+`--resume` rebuilds the same run, or an `OBJECT` entry that it refuses by name.
+"""
+
+import dataclasses
+
+import jax
+
+from tuning.config import OBJECT, TuneConfig, flag
+from wmrjax.control import Controller
+from wmrjax.export import check_exportable
+from wmrjax.identify import load_identified
+from wmrjax.plants import PLANTS
+from wmrjax.registry import CONTROLLERS, build_controller
+from wmrjax.saturation import SATURATIONS
+from wmrjax.space import ParamSpace
+
+CONTROLLER_SETTINGS = ("adaptation", "kinematic_law")  # settings that are controller fields
+
+
+def controller_of(config: TuneConfig) -> Controller:
+    """The controller of a config: `controller` with the settings among its fields (the
+    robust controller's adaptation and kinematic_law)."""
+    options = {name: getattr(config, name) for name in CONTROLLER_SETTINGS}
+    return build_controller(config.controller, **options)
+
+
+def check_precision(config: TuneConfig) -> None:
+    """The process's precision must be the config's: a float64 run needs jax_enable_x64."""
+    x64 = bool(jax.config.jax_enable_x64)
+    if not x64 and not config.float32:
+        raise ValueError(
+            "jax_enable_x64 is off, so this run would compute in float32 while config.float32 "
+            'is False: call jax.config.update("jax_enable_x64", True) at the start of your '
+            "script, before any array is made, or set float32=True for a float32 run"
+        )
+    if x64 and config.float32:
+        raise ValueError(
+            "config.float32 is True but jax_enable_x64 is on, so this run would compute in "
+            'float64: call jax.config.update("jax_enable_x64", False) first, or set float32=False'
+        )
+
+
+def check_applies(config: TuneConfig, controller: Controller) -> None:
+    """A controller setting given (not None) must be a field of the controller, of the
+    same value where the controller object was made elsewhere."""
+    fields = {f.name for f in dataclasses.fields(controller)}
+    for name in CONTROLLER_SETTINGS:
+        value = getattr(config, name)
+        if value is None:
+            continue
+        kind = type(controller).__name__
+        if name not in fields:
+            raise ValueError(
+                f"{flag(name)} {value}: the controller {kind} has no field {name!r}, so the "
+                "setting would do nothing; leave it out"
+            )
+        if getattr(controller, name) != value:
+            raise ValueError(
+                f"{flag(name)} {value}: the controller given has {name}="
+                f"{getattr(controller, name)!r}; leave the setting out, or make them agree"
+            )
+
+
+def preflight(config: TuneConfig, controller: Controller, params0) -> None:
+    """Raise ValueError naming the first setting of config that cannot run with
+    controller from params0 (a config whose presets are not yet applied): the
+    controller settings, params0, the export of parameters of params0's shape
+    (node name and values), and --scenario's identification."""
+    check_applies(config, controller)
+    controller.check_params(params0)
+    if config.export:
+        try:
+            check_exportable(
+                controller.space().to_dict(params0), config.export, node=config.ros_node
+            )
+        except ValueError as exc:
+            raise ValueError(f"--export {config.export}: {exc}") from None
+    if config.scenario is not None:
+        try:
+            load_identified(config.scenario, accept_failed=config.accept_failed_identification)
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"--scenario {config.scenario}: {exc}") from None
+
+
+def box_warnings(space: ParamSpace, params0) -> list[str]:
+    """One line per entry of params0 outside the box of space, which the tuner clips."""
+    return [
+        f"the initial {name} = {value:g} lies outside its box [{low:g}, {high:g}]: the tuner "
+        f"starts from {min(max(value, low), high):g}, and the 'before' numbers are for that value"
+        for name, value, low, high in space.outside_box(params0)
+    ]
+
+
+def recorded(config: TuneConfig, controller: Controller, plant, saturation) -> TuneConfig:
+    """config as config.json records the run: the registered names of the plant and
+    saturation objects, and a controller spec that rebuilds `controller` (with its
+    own adaptation and kinematic_law, None where it has no such field); an object
+    without such a name is recorded as OBJECT + its repr, which --resume refuses."""
+    fields = {f.name for f in dataclasses.fields(controller)}
+    options = {n: getattr(controller, n) if n in fields else None for n in CONTROLLER_SETTINGS}
+    return dataclasses.replace(
+        config,
+        controller=_controller_spec(config.controller, controller, options),
+        plant=_name(plant, PLANTS),
+        saturation=_name(saturation, SATURATIONS),
+        **options,
+    )
+
+
+def _name(value, registry: dict) -> str:
+    return next((name for name, v in registry.items() if v == value), OBJECT + repr(value))
+
+
+def _controller_spec(spec: str, controller: Controller, options: dict) -> str:
+    """spec, or a registered name, if it builds controller with options; else OBJECT + repr."""
+    names = [n for n, cls in CONTROLLERS.items() if cls is type(controller)]
+    for candidate in (spec, *names):
+        try:
+            if build_controller(candidate, **options) == controller:
+                return candidate
+        except (ValueError, ImportError, TypeError):
+            continue
+    return OBJECT + repr(controller)
