@@ -128,8 +128,17 @@ def test_components_must_be_objects_of_their_kind_and_hashable():
         def __call__(self, *args):
             raise AssertionError("never called")
 
+    @dataclasses.dataclass(frozen=True)
+    class ListOption(w.Robust):
+        wheels: list = dataclasses.field(default_factory=lambda: [0, 1])
+
     with pytest.raises(ValueError, match="frozen=True"):
         w.rollout(Mutable(), gains, scenario)
+    with pytest.raises(
+        ValueError, match=r"is a frozen dataclass, but .* field wheels is a list \(\[0, 1\]\)"
+    ) as refused:
+        w.rollout(ListOption(), gains, scenario)
+    assert "Use a tuple" in str(refused.value) and "frozen=True" not in str(refused.value)
     with pytest.raises(ValueError, match="adaptation must be one of"):
         w.Robust(adaptation="wound-up")
     with pytest.raises(ValueError, match="controller must be one of"):
@@ -204,6 +213,10 @@ def test_load_controller_reads_a_users_file_and_names_what_is_wrong(tmp_path):
         load_controller(f"{tmp_path / 'absent.py'}:X")
     with pytest.raises(ValueError, match="not a wmrjax.Controller"):
         load_controller(f"{EXAMPLE}:PIDGains")
+    with pytest.raises(
+        ValueError, match="no class Missing in .*pid_feedforward.py; .* defines: PIDFeedforward$"
+    ):
+        load_controller(f"{EXAMPLE}:Missing")
     assert load_controller("wmrjax.robust:Robust") is w.Robust
 
 
@@ -223,3 +236,29 @@ def test_a_controller_whose_output_does_not_fit_its_state_is_named():
         w.rollout(WrongRate(), w.Gains.paper(), w.paper_scenario(), t_final=0.01)
     with pytest.raises(ValueError, match="torque, error and s must be"):
         w.rollout(OneWheel(), w.Gains.paper(), w.paper_scenario(), t_final=0.01)
+
+
+@pytest.mark.parametrize(
+    ("wrong", "message"),
+    [
+        (tuple, r"Bad\(.*\) returned a tuple, not a wmrjax.ControlOutput"),
+        (
+            lambda out: out._replace(torque=[out.torque[0], out.torque[1]]),
+            r"returned torque as a list; torque must be a \(2,\) array, e.g. jnp.stack",
+        ),
+        (lambda out: out._replace(error=tuple(out.error)), "returned error as a tuple; error"),
+        (
+            lambda out: out._replace(state_rate=w.AdaptiveGains(0.0, out.state_rate.y_hat)),
+            r"state_rate.gamma_hat as a float; it must be an array shaped as state.gamma_hat",
+        ),
+    ],
+    ids=["tuple", "list torque", "tuple error", "float rate"],
+)
+def test_an_output_that_is_not_a_control_output_of_arrays_is_named(wrong, message):
+    @dataclasses.dataclass(frozen=True)
+    class Bad(w.Robust):
+        def __call__(self, *args):
+            return wrong(super().__call__(*args))
+
+    with pytest.raises(ValueError, match=message):
+        w.rollout(Bad(), w.Gains.paper(), w.paper_scenario(), t_final=0.01)

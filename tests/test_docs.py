@@ -1,7 +1,9 @@
-"""help() shows every field of every public pytree, with its shape or unit."""
+"""help() shows every field of every public pytree, with its shape or unit; inner_gain's
+sign is stated once."""
 
 import pydoc
 import typing
+from pathlib import Path
 
 import pytest
 
@@ -28,3 +30,19 @@ def test_help_documents_every_field(cls):
 def test_every_public_pytree_is_covered():
     assert {c.__name__ for c in PYTREES} >= {"Scenario", "Trajectory", "Costs", "Gains", "Target"}
     assert all(typing.get_type_hints(c) for c in PYTREES)
+
+
+def test_inner_gains_sign_is_stated_once_and_referred_to():
+    """G with τ ≈ τ₀ - G s, positive for damping; nowhere in the protocol's docs ∂τ/∂s."""
+    doc = w.Controller.inner_gain.__doc__
+    assert "τ ≈ τ₀ − G s" in doc and "G = −∂τ/∂s" in doc and "positive" in doc
+    root = Path(__file__).parents[1]
+    for name in (
+        "docs/extending.md",
+        "docs/examples/pid_feedforward.py",
+        "wmrjax/stiffness.py",
+        "wmrjax/robust.py",
+        "wmrjax/feedback_linearization.py",
+    ):
+        text = (root / name).read_text()
+        assert "∂τ/∂s" not in text and "Controller.inner_gain" in text, name

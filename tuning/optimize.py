@@ -279,7 +279,7 @@ def main(argv=None, controller=None) -> dict:
     from tuning.preflight import preflight
     from tuning.run import RUN_FILES, tune  # after the precision is set
 
-    controller = controller or _controller(parser, config)
+    controller = controller or _controller(parser, config.checked())  # with the presets
     params0 = _initial_params(parser, config.init_gains, controller)
     try:
         preflight(config, controller, params0)

@@ -98,8 +98,12 @@ class Controller(abc.ABC):
         """
 
     def inner_gain(self, params, state, model: RobotParams) -> Array | None:
-        """∂τ/∂s near s = 0, (2, 2) N·m·s/rad, for the RK4 stiffness check
-        (`wmrjax.stiffness`); None (the default): no check, `Costs.stiffness` is 0."""
+        """G, (2, 2) N·m·s/rad, the torque's gain on s near s = 0: τ ≈ τ₀ − G s, so
+        G = −∂τ/∂s and a stabilising damping gain is positive (τ = −kd·s has G = kd·I).
+
+        For the RK4 stiffness check (`wmrjax.stiffness`); None (the default): no
+        check, `Costs.stiffness` is 0.
+        """
         del params, state, model
         return None
 

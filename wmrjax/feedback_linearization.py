@@ -60,6 +60,6 @@ class FeedbackLinearization(PaperController):
         return ControlOutput(torque, (), e, s)
 
     def inner_gain(self, params: Gains, state: tuple, model: RobotParams) -> Array:
-        """∂τ/∂s at s = 0, (2, 2) N·m·s/rad: M̂ diag(K) (`wmrjax.stiffness`)."""
+        """G at s = 0 (`Controller.inner_gain`), (2, 2) N·m·s/rad: M̂ diag(K)."""
         del state  # FL has no state
         return mass_matrix(model) * params.k[None, :]

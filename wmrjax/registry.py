@@ -46,7 +46,21 @@ def load_controller(spec: str) -> type[Controller]:
         module = _load_file(Path(where), spec)
     else:
         module = importlib.import_module(where)
-    cls = getattr(module, name, None)
+    if not hasattr(module, name):
+        defined = ", ".join(
+            sorted(
+                key
+                for key, value in vars(module).items()
+                if isinstance(value, type)
+                and issubclass(value, Controller)
+                and value.__module__ == module.__name__
+            )
+        )
+        raise ValueError(
+            f"controller {spec!r}: there is no class {name} in {where}; the Controller "
+            f"subclasses it defines: {defined or 'none'}"
+        )
+    cls = getattr(module, name)
     if not (isinstance(cls, type) and issubclass(cls, Controller)):
         raise ValueError(f"controller {spec!r}: {name} in {where} is not a wmrjax.Controller class")
     return cls

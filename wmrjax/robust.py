@@ -135,7 +135,7 @@ class Robust(PaperController):
         return ControlOutput(torque, AdaptiveGains(gamma_rate, y_rate), e, s)
 
     def inner_gain(self, params: Gains, state: AdaptiveGains, model: RobotParams) -> Array:
-        """∂τ/∂s at s = 0, (2, 2) N·m·s/rad: diag(K) + (Ŷ/κ)·I.
+        """G at s = 0 (`Controller.inner_gain`), (2, 2) N·m·s/rad: diag(K) + (Ŷ/κ)·I.
 
         Both layer variants give Ŷ/κ there; the gain of the outer law through v̇_c
         and the torque limit are left out (`wmrjax.stiffness`).

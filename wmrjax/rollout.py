@@ -161,8 +161,21 @@ class Evaluation(NamedTuple):
 
 
 def _check_output(controller: Controller, out: ControlOutput, state) -> ControlOutput:
-    """At trace time: a controller's output has the shapes the rollout integrates; its
-    state rate is cast to the state's dtypes."""
+    """At trace time: a controller's output is a `ControlOutput` of arrays with the
+    shapes the rollout integrates; its state rate is cast to the state's dtypes."""
+    if not isinstance(out, ControlOutput):
+        raise ValueError(
+            f"{controller!r} returned a {type(out).__name__}, not a "
+            "wmrjax.ControlOutput(torque, state_rate, error, s)"
+        )
+    arrays = jax.Array | np.ndarray | np.generic  # a tracer is a jax.Array
+    for name in ("torque", "error", "s"):
+        value = getattr(out, name)
+        if not isinstance(value, arrays):
+            raise ValueError(
+                f"{controller!r} returned {name} as a {type(value).__name__}; {name} must be "
+                "a (2,) array, e.g. jnp.stack([...])"
+            )
     shapes = {name: np.shape(getattr(out, name)) for name in ("torque", "error", "s")}
     bad = {name: shape for name, shape in shapes.items() if shape != (2,)}
     if bad:
@@ -173,6 +186,13 @@ def _check_output(controller: Controller, out: ControlOutput, state) -> ControlO
             f"{controller!r}: its state_rate {rate_shapes} must have the structure and "
             f"shapes of its state (init_state) {jax.tree.map(np.shape, state)}"
         )
+    for path, leaf in jax.tree_util.tree_flatten_with_path(out.state_rate)[0]:
+        if not isinstance(leaf, arrays):
+            key = jax.tree_util.keystr(path)
+            raise ValueError(
+                f"{controller!r} returned state_rate{key} as a {type(leaf).__name__}; it "
+                f"must be an array shaped as state{key} (init_state)"
+            )
     return out._replace(
         state_rate=jax.tree.map(lambda r, x: r.astype(x.dtype), out.state_rate, state)
     )

@@ -21,10 +21,9 @@ RK4_REAL_LIMIT = 2.785  # λ·dt where RK4's stability region meets the negative
 def step_stiffness(gain: Array, robot: RobotParams, dt: float) -> Array:
     """dt × the fastest rate of M ṡ = -gain·s on `robot`, dimensionless.
 
-    gain: (2, 2) N·m·s/rad, ∂τ/∂s of the controller near s = 0 (`inner_gain` of
-    `wmrjax.robust` or `wmrjax.feedback_linearization`); dt: s. It is the
-    largest real part of the eigenvalues of M⁻¹·gain, times dt; compare it
-    with RK4_REAL_LIMIT.
+    gain: (2, 2) N·m·s/rad, a controller's G near s = 0 (`Controller.inner_gain`,
+    which states its sign); dt: s. It is the largest real part of the
+    eigenvalues of M⁻¹·gain, times dt; compare it with RK4_REAL_LIMIT.
     """
     rate = mass_solve(robot, gain)  # M⁻¹ gain, column by column
     half_trace = (rate[0, 0] + rate[1, 1]) / 2

@@ -192,6 +192,14 @@ def check_option(name: str, value, choices) -> None:
         raise ValueError(f"{name} must be one of {sorted(choices)}, got {value!r}")
 
 
+def _hashable(value) -> bool:
+    try:
+        hash(value)
+    except TypeError:
+        return False
+    return True
+
+
 def check_component(name: str, value, base: type) -> None:
     """A controller, plant or saturation must be an instance of its base class and
     hashable (a frozen dataclass): `jax.jit` compiles one rollout per value."""
@@ -201,11 +209,20 @@ def check_component(name: str, value, base: type) -> None:
             f"tracking_cost, a registered name), got {value!r}"
         )
     frozen = dataclasses.is_dataclass(value) and value.__dataclass_params__.frozen
-    try:
-        hash(value)
-    except TypeError:
-        frozen = False
-    if not frozen:
+    if frozen and not _hashable(value):
+        fields = {f.name: getattr(value, f.name) for f in dataclasses.fields(value)}
+        unhashable = [
+            f"its field {field} is a {type(v).__name__} ({v!r})"
+            for field, v in fields.items()
+            if not _hashable(v)
+        ]
+        if unhashable:
+            raise ValueError(
+                f"{name} {value!r} is a frozen dataclass, but unhashable: "
+                f"{'; '.join(unhashable)}. Use a tuple (or another hashable value): jax.jit "
+                "compiles one rollout per distinct value"
+            )
+    if not (frozen and _hashable(value)):
         raise ValueError(
             f"{name} {value!r} must be a frozen dataclass with hashable fields: define its "
             "class with @dataclasses.dataclass(frozen=True) (jax.jit compiles one rollout "

@@ -66,6 +66,7 @@ class PIDFeedforward(w.Controller):
         return w.ControlOutput(torque=-params.kd * s, state_rate=error, error=error, s=s)
 
     def inner_gain(self, params, state, model) -> jax.Array:
+        """G = kd·I, N·m·s/rad: the torque is -kd·s (the sign: `Controller.inner_gain`)."""
         return params.kd * jnp.eye(2)
 
 
