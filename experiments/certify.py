@@ -1,16 +1,18 @@
 """Statistical certificate of a fixed controller over i.i.d. scenarios.
 
-    python -m experiments.certify [--gains FILE] [--controller robust] [--epsilon 0.01]
+    python -m experiments.certify [--controller SPEC] [--gains FILE] [--epsilon 0.01]
                                   [--beta 1e-6] [--n N] [--widen F] [--torque-limit N_M]
                                   [--max-error M] [--peak-torque N_M] [--settle S]
-                                  [--seed 7] [--quick] [--out DIR]
+                                  [--seed 7] [--quick] [--out DIR] [--overwrite] [--quiet]
 
 Draws N scenarios i.i.d. from `wmrjax.sample_scenarios` with `SampleRanges()`
 (the tuner's training distribution), each range optionally widened about its
 midpoint by --widen (its low end clipped at `wmrjax.scenario.RANGE_FLOORS`),
 so that the distribution is at least as wide as the training one. Every
-scenario runs the controller with the given gains over --t-final s (vmapped,
-split over all devices, --chunk scenarios at a time) and must meet the spec:
+scenario runs the controller (--controller: a registered name, FILE.py:CLASS or
+MODULE:CLASS) with its parameters (--gains, read with its space; default its
+default_params()) over --t-final s (vmapped, split over all devices, --chunk
+scenarios at a time, the progress shown per chunk) and must meet the spec:
 
 * no divergence (`wmrjax.Reason`);
 * max ‖e‖ from --settle s on ≤ --max-error m;
@@ -37,7 +39,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments.common import load_gains, output_dir, start_jax
+from experiments.common import (
+    add_controller_flag,
+    checked_out,
+    controller_from_flag,
+    make_parser,
+    params_from_flag,
+    start_jax,
+)
+from tuning.cli import add_out_flags, add_quiet_flag, progress
 from wmrjax.compile_cache import add_compile_cache_flag
 
 KINDS = ("diverged", "max_error", "peak_torque")  # the ways a scenario violates a `Spec`
@@ -137,12 +147,13 @@ def _chunks(scenarios, size: int):
         yield jax.tree.map(padded, scenarios), count
 
 
-def batch_costs(controller, params, scenarios, *, chunk: int, **options):
+def batch_costs(controller, params, scenarios, *, chunk: int, quiet: bool = True, **options):
     """`wmrjax.rollout_batch` in batches of at most `chunk` scenarios (bounding memory):
     (`Costs` of NumPy arrays, compile time s, run time s).
 
     options: those of `rollout_batch`. The batches are of equal size (the last padded),
-    so one program is compiled (timed apart from the runs).
+    so one program is compiled (timed apart from the runs). quiet: no progress display
+    (`tuning.cli.progress`, rollouts done per batch).
     """
     from wmrjax import rollout_batch
 
@@ -155,9 +166,11 @@ def batch_costs(controller, params, scenarios, *, chunk: int, **options):
     run = jax.jit(lambda p, batch: rollout_batch(controller, p, batch, **options))
     run = run.lower(params, batches[0][0]).compile()
     compile_s, start = time.perf_counter() - start, time.perf_counter()
-    parts = [
-        jax.tree.map(lambda x, c=count: np.asarray(x)[:c], run(params, b)) for b, count in batches
-    ]
+    parts = []
+    with progress(n, "rollouts", quiet=quiet, unit="rollout") as bar:
+        for batch, count in batches:
+            parts.append(jax.tree.map(lambda x, c=count: np.asarray(x)[:c], run(params, batch)))
+            bar.update(count)
     run_s = time.perf_counter() - start
     return jax.tree.map(lambda *xs: np.concatenate(xs), *parts), compile_s, run_s
 
@@ -200,13 +213,15 @@ def certify(
     dt: float = 1e-3,
     t_final: float = 20.0,
     chunk: int = 512,
+    quiet: bool = True,
 ) -> dict:
     """Check `spec` on every scenario of a batch and bound P(violation).
 
     **Arguments:** controller: a `wmrjax.Controller`; params: its parameters (fixed);
     scenarios: a batch drawn i.i.d., independently of how params were chosen;
     epsilon, beta: the certificate sought, P(violation) ≤ ε at confidence 1 - β;
-    dt, t_final: RK4 step and horizon, s; chunk: scenarios per batch.
+    dt, t_final: RK4 step and horizon, s; chunk: scenarios per batch; quiet: no
+    progress display.
 
     **Returns:** a JSON-ready dict: n, violation counts by kind (`KINDS`, and
     "any"), the violating scenarios (index, kinds, divergence reason, metrics and
@@ -223,6 +238,7 @@ def certify(
         params,
         scenarios,
         chunk=chunk,
+        quiet=quiet,
         dt=dt,
         t_final=t_final,
         cost=CostConfig(settle=spec.settle),
@@ -286,14 +302,16 @@ def build_parser() -> argparse.ArgumentParser:
     from wmrjax.robust import ADAPTATIONS
 
     spec = Spec()
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.certify",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = make_parser("python -m experiments.certify", __doc__)
     add = parser.add_argument
-    add("--gains", default=None, metavar="FILE", help="gains JSON (default: Gains.paper())")
-    add("--controller", default="robust", help="name or FILE.py:CLASS (default: %(default)s)")
+    add_controller_flag(parser)
+    add(
+        "--gains",
+        default=None,
+        metavar="FILE",
+        help="JSON file of the controller's parameters, as its space() saves them (a tuner's "
+        "gains.json; default: the controller's default_params())",
+    )
     add("--adaptation", choices=ADAPTATIONS, default=None, help="(default: the controller's)")
     add("--kinematic-law", choices=KINEMATIC_LAWS, default=None, help="(default: the controller's)")
     add("--epsilon", type=_probability, default=0.01, help="P(violation) sought (default: 0.01)")
@@ -358,7 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="8 scenarios over 2 s at 5 ms, settle 1 s: a smoke test that certifies nothing",
     )
-    add("--out", default=None, help="output directory (default: ./wmrjax-runs/certify-<time>)")
+    add_out_flags(parser, "./wmrjax-runs/certify-<time>")
+    add_quiet_flag(parser)
     add_compile_cache_flag(parser)
     return parser
 
@@ -402,14 +421,13 @@ def main(argv=None) -> dict:
     start = time.perf_counter()
     start_jax(args.compile_cache)
     import wmrjax as w
+    from tuning.outputs import write_json
 
-    try:
-        controller = w.build_controller(
-            args.controller, adaptation=args.adaptation, kinematic_law=args.kinematic_law
-        )
-    except ValueError as exc:
-        parser.error(f"--controller: {exc}")
-    gains = load_gains(parser, args.gains) or w.Gains.paper()
+    controller = controller_from_flag(
+        parser, args.controller, adaptation=args.adaptation, kinematic_law=args.kinematic_law
+    )
+    params = params_from_flag(parser, controller, args.gains)
+    out = checked_out(parser, args, "certify", ["certificate.json"])
     n = args.n or sample_size(args.epsilon, args.beta)
     ranges = widen(w.SampleRanges(), args.widen)
     scenarios = w.sample_scenarios(jax.random.PRNGKey(args.seed), n, ranges)
@@ -417,7 +435,7 @@ def main(argv=None) -> dict:
         scenarios = w.torque_limited(scenarios, limit=args.torque_limit)
     result = certify(
         controller,
-        gains,
+        params,
         scenarios,
         spec,
         epsilon=args.epsilon,
@@ -425,6 +443,7 @@ def main(argv=None) -> dict:
         dt=args.dt,
         t_final=args.t_final,
         chunk=args.chunk,
+        quiet=args.quiet,
     )
     result["wall_time_s"]["total"] = time.perf_counter() - start
     report = {
@@ -447,14 +466,11 @@ def main(argv=None) -> dict:
         "t_final_s": args.t_final,
         "quick": args.quick,
         "controller": {"name": args.controller, "object": repr(controller)},
-        "gains": gains.to_dict(),
+        "gains": controller.space().to_dict(params),
         **result,
         "backend": jax.default_backend(),
         "device_count": jax.device_count(),
     }
-    from tuning.outputs import write_json
-
-    out = output_dir(args.out, "certify")
     write_json(out / "certificate.json", report)
     print(_summary(report))
     print("wrote", out / "certificate.json")

@@ -1,15 +1,15 @@
-"""What the experiment scripts share: JAX's set-up, the output directory, a gains file,
-and the notebooks' set-up."""
+"""What the experiment scripts share: JAX's set-up, the command line (parser, controller,
+parameters, output directory, steps after the run), and the notebooks' set-up."""
 
 import argparse
-import datetime
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import jax
 
+from tuning.cli import AFTER_RUN_FAILED, EXIT_HELP, OutputDirError, output_dir, warn
 from wmrjax.compile_cache import enable_compile_cache
 from wmrjax.devices import configure_cpu
 
@@ -22,25 +22,85 @@ def start_jax(compile_cache: bool) -> None:
         enable_compile_cache()
 
 
-def output_dir(given: str | None, name: str) -> Path:
-    """--out, or a fresh ./wmrjax-runs/<name>-<time>; created."""
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    out = Path(given) if given else Path("wmrjax-runs") / f"{name}-{stamp}"
-    out.mkdir(parents=True, exist_ok=True)
-    return out
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """The description and epilog as written; "(default: X)" after a flag's help where
+    the help does not say it and X is a value (not None or False)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or any(action.default is v for v in (None, False, argparse.SUPPRESS)):
+            return text
+        return f"{text} (default: %(default)s)"
 
 
-def load_gains(parser: argparse.ArgumentParser, path: str | None, option: str = "--gains"):
-    """The `Gains` of a JSON file (None for None); a bad file is a usage error that
-    names `option`, the flag that gave the path."""
-    if path is None:
-        return None
-    from wmrjax import Gains
+def make_parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """An experiment's parser: its description, each flag's default, and the exit
+    statuses (`tuning.cli.EXIT_HELP`) as the epilog of --help."""
+    return argparse.ArgumentParser(
+        prog=prog, description=description, epilog=EXIT_HELP, formatter_class=_HelpFormatter
+    )
+
+
+def add_controller_flag(parser: argparse.ArgumentParser) -> None:
+    """--controller NAME, FILE.py:CLASS or MODULE:CLASS (`controller_from_flag` reads it)."""
+    parser.add_argument(
+        "--controller",
+        default="robust",
+        metavar="SPEC",
+        help="a name of wmrjax.registry.CONTROLLERS, or FILE.py:CLASS or MODULE:CLASS for a "
+        "controller of your own (default: %(default)s)",
+    )
+
+
+def controller_from_flag(parser: argparse.ArgumentParser, spec: str, **options):
+    """The controller `spec` names (`wmrjax.registry.build_controller`) with the options
+    given (not None); a bad spec, or an option that is not a field of the controller,
+    is a usage error naming its flag."""
+    from tuning.preflight import check_settings_apply
+    from wmrjax.registry import build_controller
 
     try:
-        return Gains.load(path)
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        parser.error(f"{option} {path}: {exc}")
+        controller = build_controller(spec, **options)
+        check_settings_apply(controller, options)
+    except (ValueError, ImportError, TypeError) as exc:
+        parser.error(f"--controller {spec}: {exc}")
+    return controller
+
+
+def params_from_flag(parser: argparse.ArgumentParser, controller, path, option: str = "--gains"):
+    """The controller's parameters in the JSON file at path, read with its space
+    (`space().load`, `check_params`); its `default_params()` for None. A bad file is a
+    usage error naming `option`, the flag that gave the path."""
+    if path is None:
+        return controller.default_params()
+    try:
+        params = controller.space().load(path)
+        controller.check_params(params)
+    except OSError as exc:
+        parser.error(f"{option} {path}: {exc.strerror}")
+    except ValueError as exc:  # the space's message starts with the path: said once
+        parser.error(f"{option} {path}: {str(exc).removeprefix(f'{path}: ')}")
+    return params
+
+
+def checked_out(parser: argparse.ArgumentParser, args, name: str, writes: Iterable[str]) -> Path:
+    """The run's output directory (`tuning.cli.output_dir` of --out and --overwrite;
+    writes: glob patterns of the files the script writes there); a refused one is a
+    usage error. Call it after every other check: it may remove files."""
+    try:
+        return output_dir(args.out, name, writes, overwrite=args.overwrite)
+    except OutputDirError as exc:
+        parser.error(str(exc))
+
+
+def after_run(what: str, step: Callable, *args, **kwargs) -> None:
+    """step(*args, **kwargs), a step after the results are written (a plot, an export): a
+    failure is a WARNING naming `what`, and exit status `tuning.cli.AFTER_RUN_FAILED` (5)."""
+    try:
+        step(*args, **kwargs)
+    except Exception as exc:  # any failure here leaves the written results valid
+        warn(f"{what} failed after the results were written: {type(exc).__name__}: {exc}")
+        raise SystemExit(AFTER_RUN_FAILED) from exc
 
 
 def start_notebook(name: str) -> Callable:

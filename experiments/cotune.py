@@ -1,6 +1,6 @@
 """Co-tuning on a simulated real robot: deploy, log, identify, re-tune, repeat.
 
-    python -m experiments.cotune [--deployments 5] [--iterations 30] [--out DIR]
+    python -m experiments.cotune [--deployments 5] [--iterations 30] [--out DIR] [--quiet]
 
 The "real robot" is a scenario the tuner never sees: the Lagrangian plant, a true robot
 1.3× as heavy as the nominal model, slips from a 21-knot profile (one knot a second,
@@ -19,26 +19,34 @@ oracle tuned for the real robot itself with the co-tuning's total iterations. Wr
 cotune.json, cotune.png and the last gains in every export format to --out.
 """
 
-import argparse
 import json
 import time
 from pathlib import Path
 
-from experiments.common import load_gains, output_dir, start_jax
+from experiments.common import after_run, checked_out, make_parser, params_from_flag, start_jax
+from tuning.cli import add_out_flags, add_quiet_flag, progress
 from wmrjax.compile_cache import add_compile_cache_flag
+from wmrjax.export import FILE_NAMES
 
 KNOT_COUNT, KNOT_STEP = 21, 1.0  # the real robot's slips: a knot every second over 20 s
 FIT_KNOTS, FIT_STEP = KNOT_COUNT, KNOT_STEP  # the identification fits the same family
 METRICS = ("tracking_error", "transient_error", "rms_torque", "peak_torque", "diverged")
+ERROR_START, SETTLE = 3.0, 10.0  # s: tracking under slip, and max ‖e‖, count from here
+WRITES = (  # what a run writes in --out, its tuning runs' directories included
+    "real_robot.json",
+    "cotune.json",
+    "cotune.png",
+    *FILE_NAMES.values(),
+    "deployment_*/identified.json",
+    "deployment_*/tune/*",
+    "default_tuner/*",
+    "oracle/*",
+)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser():
     """The command line of `python -m experiments.cotune`."""
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.cotune",
-        description=__doc__.split("\n\n")[2],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+    parser = make_parser("python -m experiments.cotune", __doc__.split("\n\n")[2])
     add = parser.add_argument
     add("--deployments", type=int, default=5, help="deployments, the first with Gains.paper()")
     add("--iterations", type=int, default=30, help="gradient steps of each re-tune")
@@ -48,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     add("--dt", type=float, default=2.5e-4, help="s, the real robot's RK4 step")
     add("--slip-seed", type=int, default=3, help="seed of the real robot's slip knots")
     add("--default-gains", help="gains.json of a default tuner run; none: run one here")
-    add("--out", help="output directory (default ./wmrjax-runs/cotune-<time>)")
+    add_out_flags(parser, "./wmrjax-runs/cotune-<time>")
+    add_quiet_flag(parser)
     add_compile_cache_flag(parser)
     return parser
 
@@ -78,7 +87,8 @@ def deploy(gains, real, args):
     from wmrjax import CostConfig, simulate, tracking_cost
 
     options = dict(plant="lagrangian", dt=args.dt, t_final=args.t_final)
-    costs = tracking_cost(gains, real, CostConfig(error_start=3.0, settle=10.0), **options)
+    cost = CostConfig(error_start=ERROR_START, settle=SETTLE)
+    costs = tracking_cost(gains, real, cost, **options)
     metrics = {k: float(np.asarray(v)) for k, v in user_metrics(costs).items() if k in METRICS}
     return metrics, simulate(gains, real, **options)
 
@@ -86,7 +96,8 @@ def deploy(gains, real, args):
 def retune(scenario_file: Path, gains_file: Path | None, iterations: int, out: Path, args):
     """The gains of a tuner run for the scenario in scenario_file (Lagrangian plant)."""
     from tuning.config import TuneConfig
-    from tuning.run import controller_of, tune
+    from tuning.preflight import controller_of
+    from tuning.run import tune
     from wmrjax import Gains
 
     config = TuneConfig(
@@ -159,45 +170,58 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if args.deployments < 1 or args.iterations < 1:
         parser.error("--deployments and --iterations must be >= 1")
+    if not args.t_final > SETTLE:
+        parser.error(f"--t-final must be > {SETTLE:g} s: max ‖e‖ counts from then on")
     start_jax(args.compile_cache)
     from tuning.config import TuneConfig
     from tuning.outputs import write_json
-    from tuning.run import controller_of, tune
-    from wmrjax import Gains
+    from tuning.preflight import controller_of
+    from tuning.run import tune
+    from wmrjax import Gains, Robust
     from wmrjax.export import FORMATS, export_all
     from wmrjax.logs import log_from_trajectory
     from wmrjax.scenario_file import save_scenario
 
-    out = output_dir(args.out, "cotune")
+    default = None
+    if args.default_gains:
+        default = params_from_flag(parser, Robust(), args.default_gains, "--default-gains")
+    out = checked_out(parser, args, "cotune", WRITES)
     started = time.perf_counter()
     real = real_robot(args.slip_seed)
     save_scenario(real, out / "real_robot.json")
 
-    gains, gains_file, rows = Gains.paper(), None, []
-    for deployment in range(1, args.deployments + 1):
-        metrics, trajectory = deploy(gains, real, args)
-        rows.append({"deployment": deployment, "gains": gains.to_dict(), "metrics": metrics})
-        print(f"deployment {deployment}: {json.dumps(metrics)}", flush=True)
-        if deployment == args.deployments:
-            break
-        step = out / f"deployment_{deployment}"
-        log = log_from_trajectory(trajectory, seed=deployment)
-        scenario_file, fit = identified(log, step)
-        rows[-1]["identified_robot"] = {"m_g": float(fit.scenario.robot.m_g)}
-        gains = retune(scenario_file, gains_file, args.iterations, step / "tune", args)
-        gains_file = step / "tune" / "gains.json"
-
-    references = {"Gains.paper()": {"gains": Gains.paper().to_dict()}}
-    if args.default_gains:
-        default = load_gains(parser, args.default_gains)
-    else:
-        config = TuneConfig(plots=False, out=str(out / "default_tuner"))
-        tune(config, controller_of(config.checked()))
-        default = Gains.load(out / "default_tuner" / "gains.json")
-    references["default tuner"] = {"gains": default.to_dict()}
-    total = args.iterations * max(args.deployments - 1, 1)
-    oracle = retune(out / "real_robot.json", None, total, out / "oracle", args)
-    references["oracle"] = {"gains": oracle.to_dict(), "iterations": total}
+    # the steps: each deployment (run, identification, re-tune), the default tuner, the oracle
+    steps = args.deployments + 1 + (1 if default is None else 0)
+    with progress(steps, "steps", quiet=args.quiet, unit="step") as bar:
+        gains, gains_file, rows = Gains.paper(), None, []
+        for deployment in range(1, args.deployments + 1):
+            bar.set_postfix_str(f"deployment {deployment}")
+            metrics, trajectory = deploy(gains, real, args)
+            rows.append({"deployment": deployment, "gains": gains.to_dict(), "metrics": metrics})
+            bar.write(f"deployment {deployment}: {json.dumps(metrics)}")
+            if deployment < args.deployments:
+                step = out / f"deployment_{deployment}"
+                log = log_from_trajectory(trajectory, seed=deployment)
+                scenario_file, fit = identified(log, step)
+                rows[-1]["identified_robot"] = {"m_g": float(fit.scenario.robot.m_g)}
+                gains = retune(scenario_file, gains_file, args.iterations, step / "tune", args)
+                gains_file = step / "tune" / "gains.json"
+            bar.update()
+        if default is None:
+            bar.set_postfix_str("default tuner")
+            config = TuneConfig(plots=False, out=str(out / "default_tuner"))
+            tune(config, controller_of(config.checked()))
+            default = Gains.load(out / "default_tuner" / "gains.json")
+            bar.update()
+        total = args.iterations * max(args.deployments - 1, 1)
+        bar.set_postfix_str("oracle")
+        oracle = retune(out / "real_robot.json", None, total, out / "oracle", args)
+        bar.update()
+    references = {
+        "Gains.paper()": {"gains": Gains.paper().to_dict()},
+        "default tuner": {"gains": default.to_dict()},
+        "oracle": {"gains": oracle.to_dict(), "iterations": total},
+    }
     for name, entry in references.items():
         entry["metrics"] = deploy(Gains.from_dict(entry["gains"]), real, args)[0]
         print(f"{name}: {json.dumps(entry['metrics'])}", flush=True)
@@ -208,7 +232,6 @@ def main(argv=None) -> dict:
         gained = paper["tracking_error"] - row["metrics"]["tracking_error"]
         row["share_of_oracle_improvement"] = gained / best_possible if best_possible else None
         row["rms_torque_vs_paper"] = row["metrics"]["rms_torque"] / paper["rms_torque"] - 1
-    export_all(Gains.from_dict(rows[-1]["gains"]).to_dict(), out, FORMATS, header="co-tuned")
     result = {
         "settings": vars(args),
         "deployments": rows,
@@ -216,14 +239,15 @@ def main(argv=None) -> dict:
         "wall_time_s": time.perf_counter() - started,
     }
     write_json(out / "cotune.json", result)
-    plot(out / "cotune.png", result)
     for row in rows:
         print(
             f"deployment {row['deployment']}: tracking {row['metrics']['tracking_error']:.5f} "
             f"m²·s, {100 * (row['share_of_oracle_improvement'] or 0):.0f} % of the oracle's "
             f"improvement, RMS torque {100 * row['rms_torque_vs_paper']:+.1f} % vs Gains.paper()"
         )
-    print(f"done in {result['wall_time_s']:.0f} s; results in {out}")
+    print(f"done in {result['wall_time_s']:.0f} s; results in {out}", flush=True)
+    after_run("the export", export_all, rows[-1]["gains"], out, FORMATS, header="co-tuned")
+    after_run("the plot cotune.png", plot, out / "cotune.png", result)
     return result
 
 

@@ -1,6 +1,7 @@
 """The paper's Figs. 3-6 on `paper_scenario()`: robust controller (both layer variants) and FL.
 
-    python -m experiments.paper_figures [--gains FILE] [--out DIR] [--dt 2.5e-4]
+    python -m experiments.paper_figures [--controller SPEC] [--gains FILE] [--out DIR]
+                                        [--dt 2.5e-4] [--quiet]
 
 Runs, at a converged step (default dt = 0.25 ms; the printed layers are stiff
 inside the layer, see `wmrjax.layers`):
@@ -11,48 +12,70 @@ inside the layer, see `wmrjax.layers`):
 * FL, guard only: FL with every divergence limit relaxed, so that only the |ζ1|
   floor inside h⁻¹ (`wmrjax.kinematic_law.ZETA1_GUARD`) keeps it going;
 * with --gains FILE (e.g. the tuner's gains.json): the tuned robust controller,
-  both layer variants.
+  both layer variants;
+* with --controller SPEC (a registered name, FILE.py:CLASS or MODULE:CLASS) other
+  than the robust one: that controller in place of the tuned robust law, with its
+  parameters (--gains, read with its space; default its default_params()),
+  beside the paper's two.
 
 Writes to --out: fig3_paths.png (target path and the paths of point P),
 fig4_position_errors.png (e1, e2), fig5_velocity_errors.png (s), fig6_torques.png
 (torques; Γ̂ and Ŷ) and metrics.json (per run: ∫‖e‖²dt before and after slip
 onset, max ‖e‖ after 10 s, divergence time and reason, peak and RMS torque,
-final Γ̂ and Ŷ; null for a value that is NaN or inf, e.g. the divergence time of
-a healthy run). A diverged run is drawn up to its divergence and marked ×; the
-axes fit the runs under the default limits, so the guard-only FL run leaves the
-plot where it runs away.
+final Γ̂ and Ŷ, for a controller that has them; null for a value that is NaN or
+inf, e.g. the divergence time of a healthy run). A diverged run is drawn up to its
+divergence and marked ×; the axes fit the runs under the default limits, so the
+guard-only FL run leaves the plot where it runs away.
 """
 
-import argparse
 import json
 import math
 from pathlib import Path
 
 import numpy as np
 
-from experiments.common import load_gains, output_dir, start_jax
+from experiments.common import (
+    add_controller_flag,
+    after_run,
+    checked_out,
+    controller_from_flag,
+    make_parser,
+    params_from_flag,
+    start_jax,
+)
+from tuning.cli import add_out_flags, add_quiet_flag, progress
 from wmrjax.compile_cache import add_compile_cache_flag
 
 SETTLE = 10.0  # s: where the paper reads its figures
 RELAXED = dict(error_max=math.inf, zeta1_min=0.0, wheel_speed_max=math.inf, adaptive_max=math.inf)
+FIGURES = ("fig3_paths", "fig4_position_errors", "fig5_velocity_errors", "fig6_torques")
+WRITES = ("metrics.json", *(f"{name}.png" for name in FIGURES))
 
 
-def runs(tuned=None) -> list[dict]:
-    """The runs drawn: label, controller, gains, layers and divergence limits of each."""
+def runs(tuned=None, controller=None, params=None) -> list[dict]:
+    """The runs drawn: label, controller, gains (its parameters) and divergence limits of each.
+
+    tuned: `Gains` of the tuned robust law (both layer variants); or controller and
+    params: another controller, drawn in its place (labelled by its class).
+    """
     import wmrjax as w
 
     paper, strict, relaxed = w.Gains.paper(), w.DivergenceLimits(), w.DivergenceLimits(**RELAXED)
+    smooth, printed = w.Robust(layers="smooth"), w.Robust(layers="paper")
+    fl = w.FeedbackLinearization()
     chosen = [
-        dict(label="robust, smooth layers", controller="robust", gains=paper, layers="smooth"),
-        dict(label="robust, paper layers", controller="robust", gains=paper, layers="paper"),
-        dict(label="FL", controller="fl", gains=paper, layers="smooth"),
-        dict(label="FL, guard only", controller="fl", gains=paper, layers="smooth", relaxed=True),
+        dict(label="robust, smooth layers", controller=smooth, gains=paper),
+        dict(label="robust, paper layers", controller=printed, gains=paper),
+        dict(label="FL", controller=fl, gains=paper),
+        dict(label="FL, guard only", controller=fl, gains=paper, relaxed=True),
     ]
     if tuned is not None:
         chosen += [
-            dict(label="tuned, smooth layers", controller="robust", gains=tuned, layers="smooth"),
-            dict(label="tuned, paper layers", controller="robust", gains=tuned, layers="paper"),
+            dict(label="tuned, smooth layers", controller=smooth, gains=tuned),
+            dict(label="tuned, paper layers", controller=printed, gains=tuned),
         ]
+    if controller is not None:
+        chosen.append(dict(label=type(controller).__name__, controller=controller, gains=params))
     for run in chosen:
         run["relaxed"] = run.get("relaxed", False)
         run["limits"] = relaxed if run["relaxed"] else strict
@@ -89,24 +112,22 @@ def _healthy_end(traj) -> int:
     return int(np.searchsorted(np.asarray(traj.t), float(traj.t_diverged), side="right"))
 
 
-def simulate_all(chosen: list[dict], dt: float, t_final: float):
-    """(trajectory, metrics) per run, at step dt over t_final."""
+def simulate_all(chosen: list[dict], dt: float, t_final: float, quiet: bool = True):
+    """(trajectory, metrics) per run, at step dt over t_final; quiet: no progress display."""
     import wmrjax as w
 
     scenario = w.paper_scenario()
     cost = w.CostConfig(error_start=float(scenario.slip.t_on), settle=min(SETTLE, t_final / 2))
     results = []
-    for run in chosen:
-        options = dict(
-            controller=run["controller"],
-            layers=run["layers"],
-            dt=dt,
-            t_final=t_final,
-            limits=run["limits"],
-        )
-        traj = w.simulate(run["gains"], scenario, **options)
-        costs = w.tracking_cost(run["gains"], scenario, cost, **options)
-        results.append((traj, run_metrics(traj, costs, cost.settle)))
+    with progress(len(chosen), "runs", quiet=quiet, unit="run") as bar:
+        for run in chosen:
+            options = dict(
+                controller=run["controller"], dt=dt, t_final=t_final, limits=run["limits"]
+            )
+            traj = w.simulate(run["gains"], scenario, **options)
+            costs = w.tracking_cost(run["gains"], scenario, cost, **options)
+            results.append((traj, run_metrics(traj, costs, cost.settle)))
+            bar.update()
     return results
 
 
@@ -181,7 +202,7 @@ def plot_figures(out: Path, chosen: list[dict], results) -> list[Path]:
         if field == "torque":
             ax = axes[2]
             for run, (traj, _), style in zip(chosen, results, styles, strict=False):
-                if run["controller"] == "robust":
+                if hasattr(traj.controller_state, "gamma_hat"):  # the robust law's Γ̂, Ŷ
                     t, state = np.asarray(traj.t), traj.controller_state
                     label = run["label"]
                     series(ax, t, np.asarray(state.gamma_hat), traj, f"Γ̂ (m/s), {label}", style)
@@ -200,29 +221,39 @@ def _finish(ax) -> None:
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.paper_figures",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("--gains", default=None, metavar="FILE", help="tuned gains (JSON) to add")
+    parser = make_parser("python -m experiments.paper_figures", __doc__)
+    add_controller_flag(parser)
     parser.add_argument(
-        "--out", default=None, help="output directory (default: ./wmrjax-runs/paper-figures-<time>)"
+        "--gains",
+        default=None,
+        metavar="FILE",
+        help="parameters of --controller (JSON, as its space() saves them) to draw beside the "
+        "paper's runs: for the robust law its tuned gains (default: none, or the "
+        "default_params() of a controller other than the robust one)",
     )
     parser.add_argument(
         "--dt", type=float, default=2.5e-4, help="RK4 step, s; keep it converged (%(default)s)"
     )
     parser.add_argument("--t-final", type=float, default=20.0, help="s (default: %(default)s)")
     parser.add_argument("--no-plots", dest="plots", action="store_false", help="metrics only")
+    add_out_flags(parser, "./wmrjax-runs/paper-figures-<time>")
+    add_quiet_flag(parser)
     add_compile_cache_flag(parser)
     args = parser.parse_args(argv)
     if not (args.dt > 0 and args.t_final > 2.0):
         parser.error("--dt must be > 0 and --t-final > 2 s (the slip starts at 2 s)")
     start_jax(args.compile_cache)
-    tuned = load_gains(parser, args.gains)
-    out = output_dir(args.out, "paper-figures")
-    chosen = runs(tuned)
-    results = simulate_all(chosen, args.dt, args.t_final)
+    import wmrjax as w
+
+    controller = controller_from_flag(parser, args.controller)
+    if isinstance(controller, w.Robust):
+        tuned = None if args.gains is None else params_from_flag(parser, controller, args.gains)
+        chosen = runs(tuned)
+    else:
+        params = params_from_flag(parser, controller, args.gains)
+        chosen = runs(controller=controller, params=params)
+    out = checked_out(parser, args, "paper-figures", WRITES)
+    results = simulate_all(chosen, args.dt, args.t_final, args.quiet)
     metrics = {run["label"]: m for run, (_, m) in zip(chosen, results, strict=True)}
     report = {"dt_s": args.dt, "t_final_s": args.t_final, "runs": metrics}
     with open(out / "metrics.json", "w") as f:
@@ -230,10 +261,14 @@ def main(argv=None) -> dict:
         f.write("\n")
     for label, m in metrics.items():
         print(f"{label:22s} " + " ".join(f"{k}={_fmt(v)}" for k, v in m.items()))
-    if args.plots:
+    print("wrote", out / "metrics.json", flush=True)
+
+    def draw():
         for path in plot_figures(out, chosen, results):
             print("wrote", path)
-    print("wrote", out / "metrics.json")
+
+    if args.plots:
+        after_run("the figures", draw)
     return report
 
 

@@ -11,22 +11,18 @@ compilation (median of --repeats, this machine). Compiled code is cached on
 disk (see `wmrjax.compile_cache`) unless --no-compile-cache.
 """
 
-import argparse
 import time
 
 import jax
 import numpy as np
 
+from experiments.common import make_parser
 from wmrjax.compile_cache import add_compile_cache_flag, enable_compile_cache
 from wmrjax.devices import configure_cpu
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.paper_scenario",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = make_parser("python -m experiments.paper_scenario", __doc__)
     parser.add_argument("--dt", type=float, default=1e-3, help="s (default: %(default)s)")
     parser.add_argument("--t-final", type=float, default=20.0, help="s (default: %(default)s)")
     parser.add_argument(

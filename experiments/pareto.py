@@ -1,7 +1,7 @@
 """The tracking-effort Pareto front of tuned robust gains, on held-out 20 s scenarios.
 
     python -m experiments.pareto [--weights 1 2 3.5 6 10] [--weight-no-worse 0]
-                                 [--out DIR] [--quick]
+                                 [--out DIR] [--overwrite] [--quick] [--quiet]
 
 Runs the tuner (`python -m tuning.optimize`) once per RMS-torque weight
 (--weight-rms-torque; every other setting at its default but
@@ -21,19 +21,20 @@ The tuning runs are sequential: each one already fills the machine's cores
 with its batch, so vmapping over the weights would add no parallelism here.
 """
 
-import argparse
 import json
 import math
 from pathlib import Path
 
-from experiments.common import output_dir
+from experiments.common import after_run, checked_out, make_parser
 from tuning import optimize
+from tuning.cli import add_out_flags, add_quiet_flag, progress
 from tuning.config import TuneConfig
 from wmrjax.compile_cache import add_compile_cache_flag
 
 DEFAULT_WEIGHTS = (1.0, 2.0, 3.5, 6.0, 10.0)
 METRICS = ("whole_error", "tracking_error", "rms_torque")  # what the front plots
 FL = "FL, Gains.paper()"
+WRITES = ("pareto.json", "pareto.png", "weight_*/*")  # weight_*: the tuning runs' directories
 QUICK = [  # seconds-long tuning runs: for the tests
     *("--iterations", "2", "--batch-size", "2", "--pool-size", "4", "--heldout-size", "1"),
     *("--t-final", "2.5", "--error-start", "1.0", "--eval-every", "2", "--checkpoint-every", "0"),
@@ -106,11 +107,7 @@ def plot(path: Path, points: list[dict], references: dict, default_weight: float
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.pareto",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = make_parser("python -m experiments.pareto", __doc__)
     parser.add_argument(
         "--weights",
         type=float,
@@ -124,38 +121,39 @@ def main(argv=None) -> dict:
         default=0.0,
         help="the tuner's --weight-no-worse (default: %(default)s: the plain weighted sum)",
     )
-    parser.add_argument(
-        "--out", default=None, help="output directory (default: ./wmrjax-runs/pareto-<time>)"
-    )
+    add_out_flags(parser, "./wmrjax-runs/pareto-<time>")
     parser.add_argument(
         "--quick", action="store_true", help="seconds-long tuning runs (for the tests)"
     )
+    add_quiet_flag(parser)
     add_compile_cache_flag(parser)
     args = parser.parse_args(argv)
     if any(not weight >= 0 for weight in args.weights):
         parser.error(f"--weights must be >= 0, got {args.weights}")
     if not (math.isfinite(args.weight_no_worse) and args.weight_no_worse >= 0):
         parser.error(f"--weight-no-worse must be finite and >= 0, got {args.weight_no_worse}")
-    out = output_dir(args.out, "pareto")
+    out = checked_out(parser, args, "pareto", WRITES)
     default_weight = TuneConfig().weight_rms_torque
 
     points, references = [], None
-    for weight in args.weights:
-        tuner_args = [*(QUICK if args.quick else []), "--weight-rms-torque", str(weight)]
-        tuner_args += ["--weight-no-worse", str(args.weight_no_worse)]
-        tuner_args += ["--no-plots", "--out", str(out / f"weight_{weight:g}")]
-        if not args.compile_cache:
-            tuner_args.append("--no-compile-cache")
-        result = optimize.main(tuner_args)
-        points.append(
-            {
-                "weight": weight,
-                **front_point(result),
-                "gains": result["methods"]["gradient"]["final_gains"],
-                "fallback": result["methods"]["gradient"]["selection"]["fallback"],
-            }
-        )
-        references = references or reference_points(result)
+    with progress(len(args.weights), "tuning runs", quiet=args.quiet, unit="run") as bar:
+        for weight in args.weights:
+            tuner_args = [*(QUICK if args.quick else []), "--weight-rms-torque", str(weight)]
+            tuner_args += ["--weight-no-worse", str(args.weight_no_worse)]
+            tuner_args += ["--no-plots", "--out", str(out / f"weight_{weight:g}")]
+            if not args.compile_cache:
+                tuner_args.append("--no-compile-cache")
+            result = optimize.main(tuner_args)
+            points.append(
+                {
+                    "weight": weight,
+                    **front_point(result),
+                    "gains": result["methods"]["gradient"]["final_gains"],
+                    "fallback": result["methods"]["gradient"]["selection"]["fallback"],
+                }
+            )
+            references = references or reference_points(result)
+            bar.update()
     report = {
         "points": points,
         "references": references,
@@ -163,7 +161,6 @@ def main(argv=None) -> dict:
         "weight_no_worse": args.weight_no_worse,
     }
     (out / "pareto.json").write_text(json.dumps(report, indent=2) + "\n")
-    plot(out / "pareto.png", points, references, default_weight)
     for p in points:
         print(f"weight {p['weight']:6g}: " + " ".join(f"{k} {p[k]:.4g}" for k in METRICS))
     for p in (p for p in points if p["fallback"]):
@@ -173,7 +170,9 @@ def main(argv=None) -> dict:
         )
     for name, ref in references.items():
         print(f"{name}: " + " ".join(f"{k} {v:.4g}" for k, v in ref.items()))
-    print("wrote", out / "pareto.json", "and", out / "pareto.png")
+    print("wrote", out / "pareto.json", flush=True)
+    after_run("the plot pareto.png", plot, out / "pareto.png", points, references, default_weight)
+    print("wrote", out / "pareto.png")
     return report
 
 

@@ -16,10 +16,10 @@ Each is compiled ahead of time, then run once (runs are seconds long); the ratio
 divide by the paper plant's time of the same kind. Prints a table; --out writes JSON.
 """
 
-import argparse
 import time
 from pathlib import Path
 
+from experiments.common import make_parser
 from tuning.outputs import write_json
 from wmrjax.devices import configure_cpu
 
@@ -87,11 +87,7 @@ def table(result: dict) -> str:
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.plant_cost",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = make_parser("python -m experiments.plant_cost", __doc__)
     parser.add_argument("--quick", action="store_true", help="batch 2 over 0.5 s: a smoke run")
     parser.add_argument("--out", default=None, help="write the results as JSON to this file")
     args = parser.parse_args(argv)

@@ -1,7 +1,7 @@
 """How much the plant matters: the paper's printed dynamics (12) against the Lagrangian one.
 
     python -m experiments.plant_fidelity [--tuned-on-paper FILE] [--tuned-on-lagrangian FILE]
-                                         [--quick] [--out DIR]
+                                         [--quick] [--out DIR] [--quiet]
 
 Both controllers (`Gains.paper()`; FL uses its Λ and K) run on `paper_scenario()`
 and on the tuner's held-out batch (`tuning.evaluation.heldout_set`: the named
@@ -14,12 +14,12 @@ window of each rollout); writes fidelity.json, prints the table, and draws
 fidelity.png: ‖e‖(t) and τ_R(t) on the paper scenario under both plants.
 """
 
-import argparse
 from pathlib import Path
 
 import numpy as np
 
-from experiments.common import load_gains, output_dir, start_jax
+from experiments.common import after_run, checked_out, make_parser, params_from_flag, start_jax
+from tuning.cli import add_out_flags, add_quiet_flag, progress
 from tuning.outputs import write_json
 from wmrjax.compile_cache import add_compile_cache_flag
 
@@ -40,21 +40,24 @@ def _row(costs, index=slice(None)) -> dict:
     }
 
 
-def evaluate(cases: dict, heldout, paper_index: int, settings: dict) -> list[dict]:
+def evaluate(cases: dict, heldout, paper_index: int, settings: dict, quiet=True) -> list[dict]:
     """Rows per (case, plant): the paper scenario (`heldout`'s scenario `paper_index`)
-    and the whole held-out batch; cases: name -> (controller, gains)."""
+    and the whole held-out batch; cases: name -> (controller, gains); quiet: no
+    progress display."""
     import wmrjax as w
 
     rows = []
-    for case, (controller, gains) in cases.items():
-        for plant in PLANTS:
-            costs = w.tracking_cost_batch(
-                gains, heldout, controller=controller, plant=plant, **settings
-            )
-            paper = slice(paper_index, paper_index + 1)
-            for set_name, index in (("paper", paper), ("held-out", slice(None))):
-                row = {"case": case, "scenarios": set_name, "plant": plant}
-                rows.append({**row, **_row(costs, index)})
+    with progress(len(cases) * len(PLANTS), "batches", quiet=quiet, unit="batch") as bar:
+        for case, (controller, gains) in cases.items():
+            for plant in PLANTS:
+                costs = w.tracking_cost_batch(
+                    gains, heldout, controller=controller, plant=plant, **settings
+                )
+                paper = slice(paper_index, paper_index + 1)
+                for set_name, index in (("paper", paper), ("held-out", slice(None))):
+                    row = {"case": case, "scenarios": set_name, "plant": plant}
+                    rows.append({**row, **_row(costs, index)})
+                bar.update()
     return rows
 
 
@@ -98,11 +101,7 @@ def plot(path: Path, runs: dict) -> None:
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.plant_fidelity",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = make_parser("python -m experiments.plant_fidelity", __doc__)
     parser.add_argument("--tuned-on-paper", metavar="FILE", help="gains tuned with --plant paper")
     parser.add_argument(
         "--tuned-on-lagrangian", metavar="FILE", help="gains tuned with --plant lagrangian"
@@ -120,10 +119,9 @@ def main(argv=None) -> dict:
         action="store_true",
         help="2 drawn scenarios over 3 s, error from 1 s: a smoke test",
     )
-    parser.add_argument(
-        "--out", default=None, help="output directory (default: ./wmrjax-runs/fidelity-<time>)"
-    )
+    add_out_flags(parser, "./wmrjax-runs/fidelity-<time>")
     parser.add_argument("--no-plots", dest="plots", action="store_false", help="no figure")
+    add_quiet_flag(parser)
     add_compile_cache_flag(parser)
     args = parser.parse_args(argv)
     if args.quick:
@@ -139,15 +137,16 @@ def main(argv=None) -> dict:
         "fl Gains.paper()": ("fl", w.Gains.paper()),
     }
     for plant in PLANTS:
-        gains = load_gains(parser, getattr(args, f"tuned_on_{plant}"), f"--tuned-on-{plant}")
-        if gains is not None:
+        path = getattr(args, f"tuned_on_{plant}")
+        if path is not None:
+            gains = params_from_flag(parser, w.Robust(), path, f"--tuned-on-{plant}")
             cases[f"robust tuned on {plant}"] = ("robust", gains)
+    out = checked_out(parser, args, "fidelity", ["fidelity.json", "fidelity.png"])
     names, heldout = heldout_set(1000, args.heldout_size, w.SampleRanges())
     cost = w.CostConfig(error_start=args.error_start, settle=min(10.0, args.t_final / 2))
     settings = {"dt": args.dt, "t_final": args.t_final, "cost": cost}
-    rows = evaluate(cases, heldout, names.index("paper"), settings)
+    rows = evaluate(cases, heldout, names.index("paper"), settings, args.quiet)
     print(format_table(rows))
-    out = output_dir(args.out, "fidelity")
     report = {
         "dt_s": args.dt,
         "t_final_s": args.t_final,
@@ -155,7 +154,9 @@ def main(argv=None) -> dict:
         "rows": rows,
     }
     write_json(out / "fidelity.json", report)
-    if args.plots:
+    print(f"results in {out.resolve()}", flush=True)
+
+    def draw():
         runs = {
             (controller, plant): w.simulate(
                 w.Gains.paper(),
@@ -169,7 +170,9 @@ def main(argv=None) -> dict:
             for plant in PLANTS
         }
         plot(out / "fidelity.png", runs)
-    print(f"results in {out.resolve()}")
+
+    if args.plots:
+        after_run("the figure fidelity.png", draw)
     return report
 
 

@@ -1,6 +1,6 @@
 """Where each controller breaks: vmapped sweeps of the paper scenario over two-parameter grids.
 
-    python -m experiments.sweep [--quick] [--gains FILE] [--out DIR] [--size 12]
+    python -m experiments.sweep [--quick] [--gains FILE] [--out DIR] [--size 12] [--quiet]
 
 Three grids, each evaluated for the robust controller and FL as one vmapped
 computation through `wmrjax.tracking_cost_batch` (split over the devices):
@@ -20,7 +20,6 @@ compiled rollout per controller: the first grid's wall time includes its
 compilation (cached on disk unless --no-compile-cache), the others' do not.
 """
 
-import argparse
 import json
 import time
 from pathlib import Path
@@ -30,7 +29,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments.common import load_gains, output_dir, start_jax
+from experiments.common import after_run, checked_out, make_parser, params_from_flag, start_jax
+from tuning.cli import add_out_flags, add_quiet_flag, progress
 from wmrjax.compile_cache import add_compile_cache_flag
 
 
@@ -103,6 +103,8 @@ GRIDS = (
     ),
 )
 REASON_MARK = {0: "", 1: "N", 2: "E", 3: "S", 4: "X"}  # wmrjax.divergence.Reason values
+CONTROLLERS = ("robust", "fl")
+WRITES = ("sweep.json", *(f"sweep_{grid.name}.png" for grid in GRIDS))
 
 
 def evaluate_grid(grid: Grid, gains, controller: str, size: int, dt: float, t_final, cost):
@@ -168,11 +170,7 @@ def plot_grid(path: Path, grid: Grid, xs, ys, by_controller: dict, t_final: floa
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.sweep",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = make_parser("python -m experiments.sweep", __doc__)
     parser.add_argument(
         "--size", type=int, default=12, help="cells per axis (default: %(default)s)"
     )
@@ -197,10 +195,9 @@ def main(argv=None) -> dict:
         metavar="FILE",
         help="gains of both controllers (default: Gains.paper())",
     )
-    parser.add_argument(
-        "--out", default=None, help="output directory (default: ./wmrjax-runs/sweep-<time>)"
-    )
+    add_out_flags(parser, "./wmrjax-runs/sweep-<time>")
     parser.add_argument("--no-plots", dest="plots", action="store_false", help="sweep.json only")
+    add_quiet_flag(parser)
     add_compile_cache_flag(parser)
     args = parser.parse_args(argv)
     if args.quick:
@@ -212,44 +209,53 @@ def main(argv=None) -> dict:
     start_jax(args.compile_cache)
     import wmrjax as w
 
-    gains = load_gains(parser, args.gains) or w.Gains.paper()
-    out = output_dir(args.out, "sweep")
+    gains = params_from_flag(parser, w.Robust(), args.gains)
+    out = checked_out(parser, args, "sweep", WRITES)
     cost = w.CostConfig(error_start=args.error_start, settle=min(10.0, args.t_final / 2))
 
+    grids = [grid for grid in GRIDS if not args.grids or grid.name in args.grids]
     report = {"size": args.size, "dt_s": args.dt, "t_final_s": args.t_final, "grids": {}}
-    for grid in GRIDS:
-        if args.grids and grid.name not in args.grids:
-            continue
-        by_controller, entry = {}, {"x": grid.x_label, "y": grid.y_label}
-        for controller in ("robust", "fl"):
-            xs, ys, costs, seconds = evaluate_grid(
-                grid, gains, controller, args.size, args.dt, args.t_final, cost
-            )
-            by_controller[controller] = costs
-            entry[controller] = {
-                "error_m2s": costs.error.tolist(),
-                "diverged": costs.diverged.tolist(),
-                "t_diverged_s": [
-                    [float(t) if d else None for t, d in zip(*pair, strict=True)]
-                    for pair in zip(costs.t_diverged, costs.diverged, strict=True)
-                ],
-                "reason": [[w.Reason(int(r)).name for r in row] for row in costs.reason],
-                "wall_time_s": seconds,
-            }
-            print(
-                f"{grid.name:8s} {controller:6s} {args.size}x{args.size} cells: "
-                f"{int(costs.diverged.sum())} diverged, {seconds:.1f} s"
-            )
-        entry["x_values"], entry["y_values"] = xs.tolist(), ys.tolist()
-        report["grids"][grid.name] = entry
-        if args.plots:
-            path = out / f"sweep_{grid.name}.png"
-            plot_grid(path, grid, xs, ys, by_controller, args.t_final)
-            print("wrote", path)
+    drawn = []  # (grid, xs, ys, costs by controller) of each grid, for the heatmaps
+    cells = len(grids) * len(CONTROLLERS) * args.size**2
+    with progress(cells, "cells", quiet=args.quiet, unit="cell") as bar:
+        for grid in grids:
+            by_controller, entry = {}, {"x": grid.x_label, "y": grid.y_label}
+            for controller in CONTROLLERS:
+                xs, ys, costs, seconds = evaluate_grid(
+                    grid, gains, controller, args.size, args.dt, args.t_final, cost
+                )
+                bar.update(args.size**2)
+                by_controller[controller] = costs
+                entry[controller] = {
+                    "error_m2s": costs.error.tolist(),
+                    "diverged": costs.diverged.tolist(),
+                    "t_diverged_s": [
+                        [float(t) if d else None for t, d in zip(*pair, strict=True)]
+                        for pair in zip(costs.t_diverged, costs.diverged, strict=True)
+                    ],
+                    "reason": [[w.Reason(int(r)).name for r in row] for row in costs.reason],
+                    "wall_time_s": seconds,
+                }
+                bar.write(
+                    f"{grid.name:8s} {controller:6s} {args.size}x{args.size} cells: "
+                    f"{int(costs.diverged.sum())} diverged, {seconds:.1f} s"
+                )
+            entry["x_values"], entry["y_values"] = xs.tolist(), ys.tolist()
+            report["grids"][grid.name] = entry
+            drawn.append((grid, xs, ys, by_controller))
     with open(out / "sweep.json", "w") as f:
         json.dump(report, f, indent=1, allow_nan=False)
         f.write("\n")
-    print("wrote", out / "sweep.json")
+    print("wrote", out / "sweep.json", flush=True)
+
+    def draw():
+        for grid, xs, ys, by_controller in drawn:
+            path = out / f"sweep_{grid.name}.png"
+            plot_grid(path, grid, xs, ys, by_controller, args.t_final)
+            print("wrote", path)
+
+    if args.plots:
+        after_run("the heatmaps", draw)
     return report
 
 

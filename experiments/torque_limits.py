@@ -2,7 +2,7 @@
 
     python -m experiments.torque_limits [--limits 50 20] [--tuned LIMIT=FILE ...]
                                         [--tuned-adaptation LAW] [--tuned-kinematic-law LAW]
-                                        [--dt S] [--quick] [--out DIR]
+                                        [--dt S] [--quick] [--out DIR] [--quiet]
 
 For each limit (N·m per wheel, on the true robot and the controller's model) the
 robust controller runs the tuner's held-out batch (`tuning.evaluation.heldout_set`)
@@ -34,12 +34,12 @@ here (`wmrjax.SlipProfile`). Writes torque_limits.json and prints both
 tables.
 """
 
-import argparse
 import math
 
 import numpy as np
 
-from experiments.common import load_gains, output_dir, start_jax
+from experiments.common import checked_out, make_parser, params_from_flag, start_jax
+from tuning.cli import add_out_flags, add_quiet_flag, progress
 from tuning.outputs import write_json
 from wmrjax.compile_cache import add_compile_cache_flag
 
@@ -148,6 +148,8 @@ def format_tables(rows: list[dict], bounds: dict, names: list[str]) -> str:
 
 def _tuned(parser, specs: list[str], limits: list[float]) -> dict:
     """{limit: Gains} from LIMIT=FILE specs; a malformed one is a usage error."""
+    from wmrjax import Robust
+
     tuned = {}
     for spec in specs:
         limit, _, path = spec.partition("=")
@@ -159,19 +161,15 @@ def _tuned(parser, specs: list[str], limits: list[float]) -> dict:
             parser.error(f"--tuned {spec!r}: expected LIMIT=FILE, for example 20=run/gains.json")
         if value not in limits:
             parser.error(f"--tuned {spec!r}: {value:g} N·m is not among --limits {limits}")
-        tuned[value] = load_gains(parser, path, "--tuned")
+        tuned[value] = params_from_flag(parser, Robust(), path, "--tuned")
     return tuned
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser():
     from wmrjax.kinematic_law import KINEMATIC_LAWS
     from wmrjax.robust import ADAPTATIONS
 
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.torque_limits",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = make_parser("python -m experiments.torque_limits", __doc__)
     parser.add_argument(
         "--limits", type=float, nargs="+", default=[50.0, 20.0], help="N·m (default: 50 20)"
     )
@@ -203,9 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--quick", action="store_true", help="2 drawn scenarios over 3 s at 1 ms: a smoke test"
     )
-    parser.add_argument(
-        "--out", default=None, help="output directory (default: ./wmrjax-runs/limits-<time>)"
-    )
+    add_out_flags(parser, "./wmrjax-runs/limits-<time>")
+    add_quiet_flag(parser)
     add_compile_cache_flag(parser)
     return parser
 
@@ -215,12 +212,13 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if not all(math.isfinite(x) and x > 0 for x in args.limits):
         parser.error(f"--limits must be finite and > 0 N·m, got {args.limits}")
-    tuned = _tuned(parser, args.tuned, args.limits)
     if args.quick:
         args.heldout_size, args.t_final, args.dt = 2, 3.0, 1e-3
     if not (args.dt > 0 and args.t_final > 0 and args.heldout_size >= 0):
         parser.error("--dt and --t-final must be > 0, --heldout-size >= 0")
     start_jax(args.compile_cache)
+    tuned = _tuned(parser, args.tuned, args.limits)  # after start_jax: read in float64
+    out = checked_out(parser, args, "limits", ["torque_limits.json"])
     import jax
 
     import wmrjax as w
@@ -236,26 +234,30 @@ def main(argv=None) -> dict:
     }
     rows, bounds = [], {}
     zeta1_min = w.DivergenceLimits().zeta1_min
-    for limit in args.limits:
-        cases = [("paper", w.Gains.paper(), k, a) for k in KINEMATIC_LAWS for a in ADAPTATIONS]
-        if limit in tuned:
-            cases.append(("tuned", tuned[limit], args.tuned_kinematic_law, args.tuned_adaptation))
-        for label, gains, kinematic_law, adaptation in cases:
-            options = {"kinematic_law": kinematic_law, "adaptation": adaptation}
-            row = {"limit": limit, "gains": label, **options}
-            rows.append({**row, **measure(gains, batch, names, limit, options, settings)})
-        bounds[limit] = {}
-        for i, name in enumerate(names):
-            scenario = jax.tree.map(lambda x, i=i: x[i], batch)
-            forward, heading = slip_drift(scenario, limit)
-            reach = out_of_reach(forward, heading, float(scenario.robot.c), zeta1_min)
-            bounds[limit][name] = {
-                "forward_m": forward,
-                "heading_rad": heading,
-                "out_of_reach": reach,
-            }
+    paper = [("paper", w.Gains.paper(), k, a) for k in KINEMATIC_LAWS for a in ADAPTATIONS]
+    total = len(paper) * len(args.limits) + len(tuned)
+    with progress(total, "batches", quiet=args.quiet, unit="batch") as bar:
+        for limit in args.limits:
+            cases = list(paper)
+            if limit in tuned:
+                laws = (args.tuned_kinematic_law, args.tuned_adaptation)
+                cases.append(("tuned", tuned[limit], *laws))
+            for label, gains, kinematic_law, adaptation in cases:
+                options = {"kinematic_law": kinematic_law, "adaptation": adaptation}
+                row = {"limit": limit, "gains": label, **options}
+                rows.append({**row, **measure(gains, batch, names, limit, options, settings)})
+                bar.update()
+            bounds[limit] = {}
+            for i, name in enumerate(names):
+                scenario = jax.tree.map(lambda x, i=i: x[i], batch)
+                forward, heading = slip_drift(scenario, limit)
+                reach = out_of_reach(forward, heading, float(scenario.robot.c), zeta1_min)
+                bounds[limit][name] = {
+                    "forward_m": forward,
+                    "heading_rad": heading,
+                    "out_of_reach": reach,
+                }
     print(format_tables(rows, bounds, names))
-    out = output_dir(args.out, "limits")
     result = {
         "settings": {"dt": args.dt, "t_final": args.t_final, "heldout": names},
         "rows": rows,

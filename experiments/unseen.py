@@ -1,45 +1,57 @@
-"""Initial against tuned gains on fresh scenarios that no choice looked at.
+"""Initial against tuned parameters on fresh scenarios that no choice looked at.
 
-    python -m experiments.unseen --gains F [--before F0] [--n 256] [--seed 11] [--dt 2.5e-4]
+    python -m experiments.unseen --gains F [--controller SPEC] [--before F0] [--n 256]
+                                 [--seed 11] [--dt 2.5e-4] [--out DIR] [--quiet]
 
 Draws --n scenarios from `SampleRanges()` (the tuner's distribution) with a seed
 that neither the training pool (0) nor the held-out set (1000) uses, runs the
-robust controller with the initial gains (--before, default `Gains.paper()`)
-and with the tuned ones (--gains) at --dt (default dt/4 of the tuner's 1 ms, a
-converged step), and reports, as the tuner's held-out report does
-(`tuning.evaluation.compare`), every user-facing metric's mean and worst
-scenario before and after, and the divergences. Writes unseen.json to --out.
+controller (--controller: a registered name, FILE.py:CLASS or MODULE:CLASS;
+default the robust one) with its initial parameters (--before, default its
+default_params()) and with the tuned ones (--gains), both read with its space,
+at --dt (default dt/4 of the tuner's 1 ms, a converged step), and reports, as the
+tuner's held-out report does (`tuning.evaluation.compare`), every user-facing
+metric's mean and worst scenario before and after, and the divergences. Writes
+unseen.json to --out.
 """
 
-import argparse
 import time
 
-from experiments.common import load_gains, output_dir, start_jax
+from experiments.common import (
+    add_controller_flag,
+    checked_out,
+    controller_from_flag,
+    make_parser,
+    params_from_flag,
+    start_jax,
+)
+from tuning.cli import add_out_flags, add_quiet_flag, progress
 from wmrjax.compile_cache import add_compile_cache_flag
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser():
     """The command line of `python -m experiments.unseen`."""
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.unseen",
-        description=__doc__.split("\n\n")[2],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+    parser = make_parser("python -m experiments.unseen", __doc__.split("\n\n")[2])
     add = parser.add_argument
-    add("--gains", required=True, help="JSON file of the tuned gains")
-    add("--before", help="JSON file of the initial gains (default: Gains.paper())")
+    add_controller_flag(parser)
+    add("--gains", required=True, metavar="FILE", help="JSON file of the tuned parameters")
+    add(
+        "--before",
+        metavar="FILE",
+        help="JSON file of the initial parameters (default: the controller's default_params())",
+    )
     add("--n", type=int, default=256, help="fresh scenarios")
     add("--seed", type=int, default=11, help="their seed (the tuner's are 0 and 1000)")
     add("--t-final", type=float, default=20.0, help="s, horizon")
     add("--dt", type=float, default=2.5e-4, help="s, RK4 step")
     add("--error-start", type=float, default=3.0, help="s, tracking under slip counts from here")
-    add("--out", help="output directory (default ./wmrjax-runs/unseen-<time>)")
+    add_out_flags(parser, "./wmrjax-runs/unseen-<time>")
+    add_quiet_flag(parser)
     add_compile_cache_flag(parser)
     return parser
 
 
 def main(argv=None) -> dict:
-    """Run both gains on the fresh draws; returns what unseen.json holds."""
+    """Run both parameter sets on the fresh draws; returns what unseen.json holds."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.n < 1 or not (0 < args.dt < args.t_final) or not 0 <= args.error_start < args.t_final:
@@ -50,25 +62,36 @@ def main(argv=None) -> dict:
 
     from tuning.evaluation import METRICS, compare, user_metrics
     from tuning.outputs import write_json
-    from wmrjax import CostConfig, Gains, Robust, rollout_batch, sample_scenarios
+    from wmrjax import CostConfig, rollout_batch, sample_scenarios
 
-    after_gains = load_gains(parser, args.gains)
-    before_gains = load_gains(parser, args.before, "--before") or Gains.paper()
+    controller = controller_from_flag(parser, args.controller)
+    after_params = params_from_flag(parser, controller, args.gains)
+    before_params = params_from_flag(parser, controller, args.before, "--before")
+    out = checked_out(parser, args, "unseen", ["unseen.json"])
     scenarios = sample_scenarios(jax.random.PRNGKey(args.seed), args.n)
     cost = CostConfig(error_start=args.error_start, settle=min(10.0, args.t_final / 2))
     started = time.perf_counter()
 
-    def metrics(gains):
-        costs = rollout_batch(
-            Robust(), gains, scenarios, dt=args.dt, t_final=args.t_final, cost=cost
-        )
-        return user_metrics(jax.tree.map(np.asarray, costs))
+    with progress(2 * args.n, "rollouts", quiet=args.quiet, unit="rollout") as bar:
 
+        def metrics(params):
+            costs = rollout_batch(
+                controller, params, scenarios, dt=args.dt, t_final=args.t_final, cost=cost
+            )
+            costs = jax.tree.map(np.asarray, costs)
+            bar.update(args.n)
+            return user_metrics(costs)
+
+        before, after = metrics(before_params), metrics(after_params)
     names = [f"fresh_{i}" for i in range(args.n)]
-    report = compare(names, metrics(before_gains), metrics(after_gains))
+    report = compare(names, before, after)
     del report["per_scenario"]  # the means and the worst cases say it; the draws are the seed's
-    result = {"settings": vars(args), **report, "wall_time_s": time.perf_counter() - started}
-    out = output_dir(args.out, "unseen")
+    result = {
+        "settings": vars(args),
+        "controller": repr(controller),
+        **report,
+        "wall_time_s": time.perf_counter() - started,
+    }
     write_json(out / "unseen.json", result)
     for m in METRICS:
         mean, worst = report["average"][m], report["worst"][m]

@@ -1,13 +1,17 @@
 """Falsification: the slips that break a fixed controller, searched three ways.
 
-    python -m experiments.worst_case [--gains F] [--space NAME] [--budget N] [--quick]
+    python -m experiments.worst_case [--controller SPEC] [--gains F] [--space NAME]
+                                     [--budget N] [--quick] [--out DIR] [--quiet]
 
 For each seed, projected gradient ascent (restarts vmapped), uniform random
-search and CMA-ES each spend `--budget` rollouts on the same attack (`--objective`:
-ISE from --error-start, max ‖e‖ after --settle, or peak torque) over the same box
-(`--space`, `wmrjax.scenario_space.SPACES`). A value-and-gradient is counted as
-the rollouts it costs in wall time, measured at the start of the run (the
-"cost_ratio" of worst_case.json). Reported per method, over the seeds: the worst
+search and CMA-ES each spend `--budget` rollouts on the same attack of a fixed
+controller (--controller: a registered name, FILE.py:CLASS or MODULE:CLASS) with
+its parameters (--gains, read with its space; default its default_params()):
+`--objective` (ISE from --error-start, max ‖e‖ after --settle, or peak torque)
+over the same box (`--space`, `wmrjax.scenario_space.SPACES`). A
+value-and-gradient is counted as the rollouts it costs in wall time, measured at
+the start of the run (the "cost_ratio" of worst_case.json; null when --methods
+has no gradient). Reported per method, over the seeds: the worst
 value found, the rollouts spent when a value first reached --threshold × the
 nominal (the space's template, e.g. the paper's slips) and when a divergence was
 first found, mean and median (a seed that never reached it counts as +inf in
@@ -19,32 +23,44 @@ worst_case.png (its slips beside the nominal ones, and the trajectory under
 it) to --out.
 """
 
-import argparse
 import math
 import time
 
 import numpy as np
 
-from experiments.common import output_dir, start_jax
+from experiments.common import (
+    add_controller_flag,
+    after_run,
+    checked_out,
+    controller_from_flag,
+    make_parser,
+    params_from_flag,
+    start_jax,
+)
+from tuning.cli import add_out_flags, add_quiet_flag, progress
 from wmrjax.compile_cache import add_compile_cache_flag
 
 METHODS = ("gradient", "random", "cmaes")
 RANDOM_CHUNK = 256  # random search evaluates this many points per call
+# what --quick changes: the defaults of these flags (a flag given on the command line wins)
+QUICK = {"seeds": 2, "budget": 64, "t_final": 4.0, "dt": 5e-3, "settle": 3.0, "error_start": 1.0}
+WRITES = ("worst_case.json", "worst_theta.json", "worst_case.png")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser():
     """The command line of `python -m experiments.worst_case`."""
     from wmrjax.scenario_space import SPACES
     from wmrjax.worst_case import OBJECTIVES
 
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.worst_case",
-        description=__doc__.split("\n\n")[2],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+    parser = make_parser("python -m experiments.worst_case", __doc__.split("\n\n")[2])
     add = parser.add_argument
-    add("--gains", help="JSON file of the controller's parameters (default: its default_params())")
-    add("--controller", default="robust", help="controller name or FILE.py:CLASS")
+    add_controller_flag(parser)
+    add(
+        "--gains",
+        metavar="FILE",
+        help="JSON file of the controller's parameters, as its space() saves them (a tuner's "
+        "gains.json; default: the controller's default_params())",
+    )
     add("--space", default="paper_box", choices=sorted(SPACES), help="the scenario box")
     add("--objective", default="ise", choices=sorted(OBJECTIVES), help="what the attack raises")
     add("--budget", type=int, default=2048, help="rollouts per method and seed")
@@ -64,16 +80,38 @@ def build_parser() -> argparse.ArgumentParser:
     add("--dt", type=float, default=1e-3, help="s, RK4 step")
     add("--error-start", type=float, default=3.0, help="s, ISE counts from here")
     add("--settle", type=float, default=10.0, help="s, max ‖e‖ counts from here")
-    add("--quick", action="store_true", help="2 seeds, budget 64, 4 s: a smoke test only")
-    add("--out", help="output directory (default ./wmrjax-runs/worst_case-<time>)")
+    add(
+        "--quick",
+        action="store_true",
+        help=f"a smoke test, not a result: sets {_quick_text()} (a flag given on the command "
+        "line wins; the output states them)",
+    )
+    add_out_flags(parser, "./wmrjax-runs/worst_case-<time>")
+    add_quiet_flag(parser)
     add_compile_cache_flag(parser)
     return parser
 
 
-def _settings(args, parser):
+def _quick_text(values: dict = QUICK) -> str:
+    """The settings of `QUICK` in words, at `values`."""
+    v = values
+    return (
+        f"--seeds {v['seeds']}, --budget {v['budget']}, --t-final {v['t_final']:g} s, "
+        f"--dt {v['dt'] * 1e3:g} ms, --settle {v['settle']:g} s, --error-start "
+        f"{v['error_start']:g} s"
+    )
+
+
+def _parse(parser, argv):
+    """The arguments, with `QUICK` as the defaults under --quick."""
+    args = parser.parse_args(argv)
     if args.quick:
-        args.seeds, args.budget, args.t_final, args.dt = 2, 64, 4.0, 5e-3
-        args.settle, args.error_start = min(args.settle, 3.0), min(args.error_start, 1.0)
+        parser.set_defaults(**QUICK)
+        args = parser.parse_args(argv)
+    return args
+
+
+def _settings(args, parser):
     methods = tuple(m for m in args.methods.split(",") if m)
     if not methods or set(methods) - set(METHODS):
         parser.error(f"--methods must be a comma-separated subset of {METHODS}, got {args.methods}")
@@ -85,18 +123,6 @@ def _settings(args, parser):
     if not 0 <= args.error_start < args.t_final or not 0 <= args.settle < args.t_final:
         parser.error("--error-start and --settle must lie in [0, --t-final)")
     return methods
-
-
-def _controller(args, parser):
-    from wmrjax.registry import build_controller
-
-    try:
-        controller = build_controller(args.controller)
-        space = controller.space()
-        params = controller.default_params() if args.gains is None else space.load(args.gains)
-    except (OSError, ValueError, ImportError, TypeError) as exc:
-        parser.error(str(exc))
-    return controller, params, space
 
 
 def summarise(results: list, threshold: float, budget: int) -> dict:
@@ -158,7 +184,7 @@ def _plot(path, nominal, worst, label: str) -> None:
 def main(argv=None) -> dict:
     """Run the falsification and write its outputs; returns what worst_case.json holds."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = _parse(parser, argv)
     methods = _settings(args, parser)
     start_jax(args.compile_cache)
     import jax
@@ -177,8 +203,13 @@ def main(argv=None) -> dict:
         random_search,
     )
 
+    controller = controller_from_flag(parser, args.controller)
+    params = params_from_flag(parser, controller, args.gains)
+    out = checked_out(parser, args, "worst_case", WRITES)
+    quick = {name: getattr(args, name) for name in QUICK} if args.quick else None
+    if quick:
+        print(f"--quick, a smoke test and not a result: {_quick_text(quick)}", flush=True)
     started = time.perf_counter()
-    controller, params, param_space = _controller(args, parser)
     space = SPACES[args.space]()
     cost = CostConfig(error_start=args.error_start, settle=args.settle)
     attack = Attack(args.objective, controller, params, args.dt, args.t_final, cost)
@@ -186,64 +217,55 @@ def main(argv=None) -> dict:
     optimizer = optax.adam(args.lr)
     step = ascent_step(attack, space, optimizer)
     nominal_value = float(evaluate(space.origin()[None])[0][0])
-    ratio = gradient_cost_ratio(
-        evaluate, step, optimizer, space, jax.random.PRNGKey(0), args.restarts
-    )
     threshold = args.threshold * nominal_value
-    for n in (RANDOM_CHUNK, args.popsize):  # compiled before any search is timed
+    line = f"{args.objective} at the nominal point: {nominal_value:.4g}; threshold {threshold:.4g}"
+    ratio = None
+    if "gradient" in methods:
+        key = jax.random.PRNGKey(0)
+        ratio = gradient_cost_ratio(evaluate, step, optimizer, space, key, args.restarts)
+        line += f"; a value-and-gradient costs {ratio:.2f} rollouts (measured)"
+    sizes = {"random": min(RANDOM_CHUNK, args.budget), "cmaes": args.popsize}
+    for n in {sizes[m] for m in methods if m in sizes}:  # compiled before any search is timed
         jax.block_until_ready(evaluate(space.sample(jax.random.PRNGKey(0), n)))
-    print(
-        f"{args.objective} at the nominal point: {nominal_value:.4g}; threshold {threshold:.4g}; "
-        f"a value-and-gradient costs {ratio:.2f} rollouts (measured)",
-        flush=True,
-    )
+    print(line, flush=True)
     runs = {m: [] for m in methods}
-    for seed in range(args.first_seed, args.first_seed + args.seeds):
-        key = jax.random.PRNGKey(seed)
-        for method in methods:
-            if method == "gradient":
-                result = gradient_search(
-                    step, optimizer, space, key, args.budget, args.restarts, ratio
+    searches = args.seeds * len(methods)
+    with progress(searches, "searches", quiet=args.quiet, unit="search") as bar:
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
+            key = jax.random.PRNGKey(seed)
+            for method in methods:
+                if method == "gradient":
+                    result = gradient_search(
+                        step, optimizer, space, key, args.budget, args.restarts, ratio
+                    )
+                elif method == "random":
+                    result = random_search(evaluate, space, key, args.budget, RANDOM_CHUNK)
+                else:
+                    result = cmaes_search(evaluate, space, seed, args.budget, args.popsize)
+                runs[method].append(result)
+                bar.update()
+                bar.write(
+                    f"seed {seed} {method:8s} worst {result.values[result.worst()]:.4g}  "
+                    f"to threshold {result.rollouts_to(threshold)}  to divergence "
+                    f"{result.rollouts_to(math.inf)}  ({result.wall_s:.1f} s)"
                 )
-            elif method == "random":
-                result = random_search(evaluate, space, key, args.budget, RANDOM_CHUNK)
-            else:
-                result = cmaes_search(evaluate, space, seed, args.budget, args.popsize)
-            runs[method].append(result)
-            reach = result.rollouts_to(threshold)
-            print(
-                f"seed {seed} {method:8s} worst {result.values[result.worst()]:.4g}  "
-                f"to threshold {reach}  to divergence {result.rollouts_to(math.inf)}  "
-                f"({result.wall_s:.1f} s)",
-                flush=True,
-            )
     summary = {m: summarise(r, threshold, args.budget) for m, r in runs.items()}
     worst_method = max(runs, key=lambda m: max(r.values[r.worst()] for r in runs[m]))
     worst_run = max(runs[worst_method], key=lambda r: r.values[r.worst()])
     worst_theta = worst_run.thetas[worst_run.worst()]
-    out = output_dir(args.out, "worst_case")
     space.params.save(space.params.to_params(worst_theta), out / "worst_theta.json")
-    record = SaveAt(steps=True)
-    options = dict(dt=args.dt, t_final=args.t_final, cost=cost, save=record)
-    nominal = rollout(controller, params, space.scenario(space.origin()), **options)
-    worst = rollout(controller, params, space.scenario(worst_theta), **options)
-    _plot(
-        out / "worst_case.png",
-        jax.tree.map(np.asarray, nominal),
-        jax.tree.map(np.asarray, worst),
-        worst_method,
-    )
     result = {
         "objective": args.objective,
         "space": args.space,
         "space_names": list(space.names()),
         "box": [list(map(float, b)) for b in space.box()],
         "controller": repr(controller),
-        "params": param_space.to_dict(params),
+        "params": controller.space().to_dict(params),
         "nominal_value": nominal_value,
         "threshold": threshold,
         "threshold_factor": args.threshold,
         "cost_ratio": ratio,
+        "quick": quick,
         "settings": {k: v for k, v in vars(args).items() if k not in ("out",)},
         "methods": summary,
         "worst": {"method": worst_method, "value": float(worst_run.values[worst_run.worst()])},
@@ -259,7 +281,16 @@ def main(argv=None) -> dict:
             f"({t['reached']}/{args.seeds}); to divergence: median {d['median']} "
             f"({d['reached']}/{args.seeds}); worst healthy {s['worst_healthy']:.4g}"
         )
-    print(f"outputs: {out}")
+
+    def draw():
+        options = dict(dt=args.dt, t_final=args.t_final, cost=cost, save=SaveAt(steps=True))
+        nominal = rollout(controller, params, space.scenario(space.origin()), **options)
+        worst = rollout(controller, params, space.scenario(worst_theta), **options)
+        as_numpy = (jax.tree.map(np.asarray, t) for t in (nominal, worst))
+        _plot(out / "worst_case.png", *as_numpy, worst_method)
+
+    print(f"outputs: {out}", flush=True)
+    after_run("the plot worst_case.png", draw)
     return result
 
 

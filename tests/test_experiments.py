@@ -44,7 +44,8 @@ def test_paper_figures_flag_fl_show_it_with_the_guard_only_and_overlay_tuned_gai
     path = tmp_path / "gains.json"
     w.Gains.paper()._replace(lam=jnp.array([3.0, 3.0])).save(path)
     # 3 s covers FL's singular h at 2.58 s; 1 ms is enough for these checks
-    args = ["--gains", str(path), "--t-final", "3.0", "--dt", "1e-3", "--out", str(tmp_path)]
+    out = tmp_path / "out"  # a fresh one: a --out that holds the gains file is refused
+    args = ["--gains", str(path), "--t-final", "3.0", "--dt", "1e-3", "--out", str(out)]
     report = paper_figures.main([*args, "--no-compile-cache"])
     runs = report["runs"]
     assert set(runs) == {
@@ -63,9 +64,9 @@ def test_paper_figures_flag_fl_show_it_with_the_guard_only_and_overlay_tuned_gai
         assert row["integral_error_sq_before_slip_m2s"] > row["integral_error_sq_after_slip_m2s"]
     tuned, paper = runs["tuned, smooth layers"], runs["robust, smooth layers"]  # larger Λ
     assert tuned["integral_error_sq_before_slip_m2s"] < paper["integral_error_sq_before_slip_m2s"]
-    assert json.loads((tmp_path / "metrics.json").read_text())["runs"] == runs
-    for name in ("fig3_paths", "fig4_position_errors", "fig5_velocity_errors", "fig6_torques"):
-        assert (tmp_path / f"{name}.png").stat().st_size > 10_000
+    assert json.loads((out / "metrics.json").read_text())["runs"] == runs
+    for name in paper_figures.FIGURES:
+        assert (out / f"{name}.png").stat().st_size > 10_000
 
 
 def test_sweep_quick_grids_and_heatmaps(tmp_path):
@@ -110,8 +111,9 @@ def test_slip_drift_grows_as_the_limit_falls_and_ignores_a_backward_push():
 def test_torque_limits_quick_rows_and_drift_bound(tmp_path):
     w.Gains.paper().save(tmp_path / "tuned.json")
     argv = ["--quick", "--limits", "20", "--tuned", f"20={tmp_path / 'tuned.json'}"]
-    report = torque_limits.main([*argv, "--out", str(tmp_path), "--no-compile-cache"])
-    written = json.loads((tmp_path / "torque_limits.json").read_text())
+    out = tmp_path / "out"
+    report = torque_limits.main([*argv, "--out", str(out), "--no-compile-cache"])
+    written = json.loads((out / "torque_limits.json").read_text())
     assert json.dumps(written) == json.dumps(report)  # NaN (a window all lost) included
     rows = {(r["gains"], r["kinematic_law"], r["adaptation"]): r for r in report["rows"]}
     adaptations = ("paper", "conditional", "bounded")
@@ -150,10 +152,11 @@ def test_torque_limits_refuses_a_bad_tuned_spec(spec, message, capsys):
 @pytest.mark.slow
 def test_plant_fidelity_quick_table_and_figure(tmp_path):
     w.Gains.paper().save(tmp_path / "tuned.json")
-    argv = ["--quick", "--tuned-on-paper", str(tmp_path / "tuned.json"), "--out", str(tmp_path)]
+    out = tmp_path / "out"
+    argv = ["--quick", "--tuned-on-paper", str(tmp_path / "tuned.json"), "--out", str(out)]
     report = plant_fidelity.main([*argv, "--no-compile-cache"])
-    assert (tmp_path / "fidelity.png").stat().st_size > 0
-    assert json.loads((tmp_path / "fidelity.json").read_text())["rows"] == report["rows"]
+    assert (out / "fidelity.png").stat().st_size > 0
+    assert json.loads((out / "fidelity.json").read_text())["rows"] == report["rows"]
     cases = {(r["case"], r["scenarios"], r["plant"]): r for r in report["rows"]}
     assert len(cases) == 3 * 2 * 2  # robust, FL, tuned on paper × paper, held-out × both plants
     robust = [cases[("robust Gains.paper()", "paper", p)] for p in plant_fidelity.PLANTS]

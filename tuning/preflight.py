@@ -48,11 +48,15 @@ def check_precision(config: TuneConfig) -> None:
 
 
 def check_applies(config: TuneConfig, controller: Controller) -> None:
-    """A controller setting given (not None) must be a field of the controller, of the
-    same value where the controller object was made elsewhere."""
+    """`check_settings_apply` to the controller settings of config."""
+    check_settings_apply(controller, {name: getattr(config, name) for name in CONTROLLER_SETTINGS})
+
+
+def check_settings_apply(controller: Controller, settings: dict) -> None:
+    """Each setting given (not None) must be a field of the controller, of the same
+    value where the controller object was made elsewhere; settings: {name: value}."""
     fields = {f.name for f in dataclasses.fields(controller)}
-    for name in CONTROLLER_SETTINGS:
-        value = getattr(config, name)
+    for name, value in settings.items():
         if value is None:
             continue
         kind = type(controller).__name__
