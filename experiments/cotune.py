@@ -31,7 +31,7 @@ from wmrjax.export import FILE_NAMES
 KNOT_COUNT, KNOT_STEP = 21, 1.0  # the real robot's slips: a knot every second over 20 s
 FIT_KNOTS, FIT_STEP = KNOT_COUNT, KNOT_STEP  # the identification fits the same family
 METRICS = ("tracking_error", "transient_error", "rms_torque", "peak_torque", "diverged")
-ERROR_START, SETTLE = 3.0, 10.0  # s: tracking under slip, and max ‖e‖, count from here
+ERROR_START, SETTLE = 3.0, 10.0  # s: tracking under slip, and max ‖e‖ (or from t_final/2)
 WRITES = (  # what a run writes in --out, its tuning runs' directories included
     "real_robot.json",
     "cotune.json",
@@ -87,7 +87,7 @@ def deploy(gains, real, args):
     from wmrjax import CostConfig, simulate, tracking_cost
 
     options = dict(plant="lagrangian", dt=args.dt, t_final=args.t_final)
-    cost = CostConfig(error_start=ERROR_START, settle=SETTLE)
+    cost = CostConfig(error_start=ERROR_START, settle=min(SETTLE, args.t_final / 2))
     costs = tracking_cost(gains, real, cost, **options)
     metrics = {k: float(np.asarray(v)) for k, v in user_metrics(costs).items() if k in METRICS}
     return metrics, simulate(gains, real, **options)
@@ -170,8 +170,8 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if args.deployments < 1 or args.iterations < 1:
         parser.error("--deployments and --iterations must be >= 1")
-    if not args.t_final > SETTLE:
-        parser.error(f"--t-final must be > {SETTLE:g} s: max ‖e‖ counts from then on")
+    if not args.t_final > ERROR_START:
+        parser.error(f"--t-final must be > {ERROR_START:g} s: tracking under slip counts from then")
     start_jax(args.compile_cache)
     from tuning.config import TuneConfig
     from tuning.outputs import write_json

@@ -1,6 +1,6 @@
 """How well a logged run identifies the robot and its slips, over noise seeds.
 
-    python -m experiments.identification [--seeds 10] [--plant paper] [--out DIR]
+    python -m experiments.identification [--seeds 10] [--plant paper] [--out DIR] [--quiet]
 
 The true robot is 1.3× as heavy as the nominal model (every mass and inertia), under the
 paper's slips and disturbance, tracking the figure-eight target (`wmrjax.figure_eight`:
@@ -11,30 +11,30 @@ slip or disturbance known; `wmrjax.identify.guess_scenario`). Reports per quanti
 truth, the mean estimate and standard error, the largest relative error, and the seeds
 whose ±1.96 standard errors cover the truth; and the RMS position error of 2 s open-loop
 predictions by the model before and after, and by the nominal robot given the true slips
-and disturbance. Writes identification.json to --out.
+and disturbance; and each seed's verdict (`wmrjax.identify.verdict`). Writes
+identification.json to --out.
 """
 
 import argparse
 import time
 
-from experiments.common import output_dir, start_jax
+from experiments.common import checked_out, make_parser, start_jax
+from tuning.cli import add_out_flags, add_quiet_flag, progress
 from wmrjax.compile_cache import add_compile_cache_flag
 
 COVER = 1.96  # standard errors: a 95 % interval
+WRITES = ("identification.json",)  # what a run writes to --out
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of `python -m experiments.identification`."""
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.identification",
-        description=__doc__.split("\n\n")[2],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+    parser = make_parser("python -m experiments.identification", __doc__.split("\n\n")[2])
     add = parser.add_argument
     add("--seeds", type=int, default=10, help="noise seeds, 0 .. seeds-1")
     add("--plant", default="paper", choices=("paper", "lagrangian"), help="true and model plant")
     add("--t-final", type=float, default=20.0, help="s, the logged run")
-    add("--out", help="output directory (default ./wmrjax-runs/identification-<time>)")
+    add_out_flags(parser, "./wmrjax-runs/identification-<time>")
+    add_quiet_flag(parser)
     add_compile_cache_flag(parser)
     return parser
 
@@ -64,16 +64,16 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if args.seeds < 1:
         parser.error("--seeds must be >= 1")
+    out = checked_out(parser, args, "identification", WRITES)
     start_jax(args.compile_cache)
     import numpy as np
 
     from tuning.outputs import write_json
     from wmrjax import Gains, figure_eight, paper_scenario, simulate
-    from wmrjax.identify import DYNAMICS, guess_scenario, identify, prediction_error
+    from wmrjax.identify import DYNAMICS, guess_scenario, identify, prediction_error, verdict
     from wmrjax.logs import log_from_trajectory
     from wmrjax.plants import PLANTS
 
-    out = output_dir(args.out, "identification")
     plant = PLANTS[args.plant]
     paper = figure_eight(paper_scenario())
     truth = paper._replace(robot=paper.robot.scaled_inertia(1.3))
@@ -83,30 +83,39 @@ def main(argv=None) -> dict:
     trajectory = simulate(Gains.paper(), truth, plant=args.plant, dt=1e-3, t_final=args.t_final)
     estimates = {name: [] for name in expected}
     errors = {name: [] for name in expected}
-    predictions, walls = [], []
-    for seed in range(args.seeds):
-        log = log_from_trajectory(trajectory, seed=seed)
-        started = time.perf_counter()
-        fit = identify(log, base, plant=plant)
-        walls.append(time.perf_counter() - started)
-        found = dict(zip(fit.names, zip(fit.estimate, fit.stderr, strict=True), strict=True))
-        found.update(
-            zip(DYNAMICS, zip(fit.dynamics, fit.dynamics_stderr, strict=True), strict=True)
-        )
-        for name in expected:
-            estimates[name].append(float(found[name][0]))
-            errors[name].append(float(found[name][1]))
-        predictions.append(
-            {
-                name: prediction_error(scenario, log, plant=plant)
-                for name, scenario in (
-                    ("before", base),
-                    ("nominal_robot_true_slips", nominal_knows_slips),
-                    ("identified", fit.scenario),
-                )
-            }
-        )
-        print(f"seed {seed}: {walls[-1]:.1f} s, {fit.evaluations} evaluations", flush=True)
+    predictions, walls, verdicts = [], [], []
+    with progress(args.seeds, "identifications", quiet=args.quiet, unit="seed") as bar:
+        for seed in range(args.seeds):
+            log = log_from_trajectory(trajectory, seed=seed)
+            started = time.perf_counter()
+            fit = identify(log, base, plant=plant)
+            walls.append(time.perf_counter() - started)
+            found = dict(zip(fit.names, zip(fit.estimate, fit.stderr, strict=True), strict=True))
+            found.update(
+                zip(DYNAMICS, zip(fit.dynamics, fit.dynamics_stderr, strict=True), strict=True)
+            )
+            for name in expected:
+                estimates[name].append(float(found[name][0]))
+                errors[name].append(float(found[name][1]))
+            predictions.append(
+                {
+                    name: prediction_error(scenario, log, plant=plant)
+                    for name, scenario in (
+                        ("before", base),
+                        ("nominal_robot_true_slips", nominal_knows_slips),
+                        ("identified", fit.scenario),
+                    )
+                }
+            )
+            judged = verdict(fit)
+            verdicts.append(judged._asdict())
+            said = "FAILED: " + "; ".join(judged.causes) if judged.failed else "passed"
+            print(
+                f"seed {seed}: {walls[-1]:.1f} s, {fit.evaluations} evaluations, residual RMS / "
+                f"noise up to {max(fit.residual_rms_sigma):.3f}, verdict {said}",
+                flush=True,
+            )
+            bar.update(1)
 
     table = {}
     for name, value in expected.items():
@@ -134,6 +143,7 @@ def main(argv=None) -> dict:
             k: mean_prediction[k] / mean_prediction["identified"] for k in mean_prediction
         },
         "wall_s": {"mean": float(np.mean(walls)), "max": float(np.max(walls))},
+        "verdicts": verdicts,
     }
     write_json(out / "identification.json", result)
     print(
@@ -161,6 +171,8 @@ def main(argv=None) -> dict:
         "2 s prediction, RMS position error (m): "
         + ", ".join(f"{k} {v:.4f}" for k, v in mean_prediction.items())
     )
+    failed = sum(v["failed"] for v in verdicts)
+    print(f"verdicts: {args.seeds - failed} of {args.seeds} passed, {failed} failed")
     print(
         f"identification wall time: mean {result['wall_s']['mean']:.1f} s, "
         f"max {result['wall_s']['max']:.1f} s; results in {out}"

@@ -21,6 +21,7 @@ from wmrjax.identify import (
     load_identified,
     prediction_error,
     replay,
+    verdict,
 )
 from wmrjax.logs import LogNoise, log_from_trajectory
 
@@ -98,6 +99,14 @@ def test_the_identified_model_predicts_closer(fit, log):
     before = prediction_error(_guess(), log)
     after = prediction_error(fit.scenario, log)
     assert after < before / 5, (before, after)
+    assert fit.prediction == (2.0, before, after)  # what the verdict compares
+
+
+@pytest.mark.slow
+def test_the_verdict_passes_the_projects_own_log(fit):
+    assert verdict(fit) == (False, (), "", ())
+    assert np.all(fit.base_residual_rms_sigma > 10)  # the guess does not explain it
+    assert fit.to_dict()["verdict"]["failed"] is False
 
 
 @pytest.mark.slow

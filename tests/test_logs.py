@@ -72,8 +72,50 @@ def test_csv_missing_column_is_named(tmp_path):
     with pytest.raises(ValueError, match="target needs both columns target_x, target_y"):
         read_csv(path)
     path.write_text(",".join(CSV_COLUMNS) + "\n0,0,0,0,0,0,0,0\n1,0,0,0,0,0,0,fast\n")
-    with pytest.raises(ValueError, match="column torque_l, row 3: 'fast' is not a number"):
+    with pytest.raises(ValueError, match="line 3, column torque_l: 'fast' is not a number"):
         read_csv(path)
+
+
+def test_csv_errors_name_the_file_line(tmp_path):
+    """Header = line 1; a blank line counts, as an editor shows it."""
+    path = tmp_path / "run.csv"
+    log = sample_log(n=6, with_target=False)
+    rows = np.column_stack([log.t, log.pose, log.wheel_speed, log.torque]).tolist()
+    text = [",".join(repr(v) for v in row) for row in rows]
+
+    def write(lines):
+        path.write_text("\n".join([",".join(CSV_COLUMNS), *lines]) + "\n")
+
+    nan = list(text)
+    nan[4] = nan[4].replace(repr(rows[4][4]), "nan")  # the 5th sample's wheel_speed_r
+    write([*nan[:2], "", *nan[2:]])  # a blank line 4: the 5th sample is line 7
+    with pytest.raises(ValueError, match=r"run.csv: log.wheel_speed must be finite; line 7 is"):
+        read_csv(path)
+    empty = list(text)
+    empty[3] = ",".join(empty[3].split(",")[:-1] + [""])
+    write(["", *empty])  # the 4th sample is line 6
+    with pytest.raises(ValueError, match=r"line 6, column torque_l: '' is not a number"):
+        read_csv(path)
+    write([*text[:2], text[2] + ",1.0", *text[3:]])
+    with pytest.raises(ValueError, match="line 4 has 9 fields, the header 8"):
+        read_csv(path)
+    write([*text[:3], text[1], *text[4:]])  # the 4th sample (line 5) repeats the 2nd's t
+    with pytest.raises(ValueError, match=r"t = 0\.12\d* s at line 5 follows t = 0\.14 s at line 4"):
+        read_csv(path)
+
+
+def test_times_in_milliseconds_are_named(tmp_path):
+    log = sample_log(n=6)
+    in_ms = log._replace(t=1000 * log.t)  # a 20 ms step logged as 20
+    with pytest.raises(ValueError, match="log.t looks like milliseconds .*: t must be in seconds"):
+        in_ms.check()
+    lines = [",".join(CSV_COLUMNS)]
+    rows = np.column_stack([in_ms.t, in_ms.pose, in_ms.wheel_speed, in_ms.torque]).tolist()
+    lines += [",".join(repr(v) for v in row) for row in rows]
+    (tmp_path / "run.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match="run.csv: log.t looks like milliseconds"):
+        read_csv(tmp_path / "run.csv")
+    log._replace(t=0.99 * np.arange(6)).check()  # slower than 1 Hz is not a log in ms
 
 
 def test_csv_unwraps_the_heading(tmp_path):
@@ -93,7 +135,8 @@ def test_check_names_the_bad_field():
     log = sample_log(n=6)
     t = log.t.copy()
     t[3] = t[2]
-    with pytest.raises(ValueError, match=r"log.t must be strictly increasing; t\[3\]"):
+    increasing = r"log.t must be strictly increasing; t = 0\.14\d* s at sample 3 follows t = 0\.14"
+    with pytest.raises(ValueError, match=increasing):
         log._replace(t=t).check()
     with pytest.raises(ValueError, match=r"log.torque must have shape \(6, 2\)"):
         log._replace(torque=log.torque[:, :1]).check()

@@ -9,17 +9,115 @@ from tuning.config import TuneConfig
 from tuning.identify import main as identify_main
 from wmrjax import Gains, figure_eight, paper_scenario, simulate
 from wmrjax.export import load_exported
-from wmrjax.identify import guess_scenario
-from wmrjax.logs import log_from_trajectory, write_bag
+from wmrjax.identify import guess_scenario, load_identified
+from wmrjax.logs import log_from_trajectory, write_bag, write_csv
 from wmrjax.scenario_file import save_scenario
 
 
+@pytest.fixture(scope="module")
+def csv_log(tmp_path_factory):
+    """A 4 s log of the project's own kind (a robot 1.3× as heavy, the paper's slips)."""
+    paper = figure_eight(paper_scenario())
+    truth = paper._replace(robot=paper.robot.scaled_inertia(1.3))
+    path = tmp_path_factory.mktemp("log") / "run.csv"
+    write_csv(log_from_trajectory(simulate(Gains.paper(), truth, dt=1e-3, t_final=4.0)), path)
+    return path
+
+
 def test_identify_usage_errors_exit_2(tmp_path, capsys):
-    assert identify_main([str(tmp_path / "missing.csv"), "--out", str(tmp_path)]) == 2
+    out = tmp_path / "id"
+    assert identify_main([str(tmp_path / "missing.csv"), "--out", str(out)]) == 2
     assert "missing.csv" in capsys.readouterr().err
     (tmp_path / "notes.txt").write_text("not a log")
-    assert identify_main([str(tmp_path / "notes.txt"), "--out", str(tmp_path)]) == 2
+    assert identify_main([str(tmp_path / "notes.txt"), "--out", str(out)]) == 2
     assert "not a ROS 1 .bag or a ROS 2 bag" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (["--window", "0.001"], "need at least 2 samples per window"),
+        (["--max-evaluations", "0"], "max_evaluations must be >= 1"),
+        (["--pose-noise", "-0.01"], "noise.pose_m must be a finite number >= 0"),
+        (["--params", "robot.m_g,target.p0"], "no default box for 'target.p0'"),
+    ],
+)
+def test_identify_checks_every_setting_before_the_fit(tmp_path, capsys, csv_log, options, message):
+    out = tmp_path / "id"
+    assert identify_main([str(csv_log), "--out", str(out), *options]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()  # nothing written
+
+
+def test_identify_names_a_log_in_milliseconds(tmp_path, capsys, csv_log):
+    lines = csv_log.read_text().splitlines()
+    in_ms = [lines[0]] + [
+        f"{1000 * float(line.split(',')[0])!r},{line.split(',', 1)[1]}" for line in lines[1:]
+    ]
+    (tmp_path / "ms.csv").write_text("\n".join(in_ms) + "\n")
+    assert identify_main([str(tmp_path / "ms.csv"), "--out", str(tmp_path / "id")]) == 2
+    assert "log.t looks like milliseconds (its median step is 10): t must be in seconds" in (
+        capsys.readouterr().err
+    )
+
+
+def test_identify_refuses_a_non_empty_out_and_overwrite_removes_only_its_files(
+    tmp_path, capsys, csv_log
+):
+    out = tmp_path / "id"
+    out.mkdir()
+    for name in ("identified.json", "identification.png", "notes.txt"):
+        (out / name).write_text("an earlier run's")
+    assert identify_main([str(csv_log), "--out", str(out)]) == 2
+    assert "is not empty" in capsys.readouterr().err
+    assert all(
+        (out / n).read_text() == "an earlier run's" for n in ("identified.json", "notes.txt")
+    )
+    argv = [str(csv_log), "--out", str(out), "--overwrite", "--no-plots", "--quiet"]
+    status = identify_main([*argv, "--max-evaluations", "1"])  # stopped short: a failed fit
+    err = capsys.readouterr().err
+    assert status == 4, err
+    assert (out / "notes.txt").read_text() == "an earlier run's"  # not the command's: kept
+    assert not (out / "identification.png").exists()  # the earlier run's plot: removed
+    found = json.loads((out / "identified.json").read_text())
+    assert found["verdict"]["failed"]
+    assert "the solver stopped at its evaluation limit (1)" in found["verdict"]["causes"][-1]
+    assert "WARNING: failed identification: the solver stopped at its evaluation limit" in err
+    assert "more --max-evaluations" in err and "--accept-failed-identification" in err
+    with pytest.raises(ValueError, match="is a failed identification"):
+        load_identified(out / "identified.json")
+    assert float(load_identified(out / "identified.json", accept_failed=True)[0].robot.m_g) > 0
+
+
+def test_identify_shows_its_progress_unless_quiet(tmp_path, capsys, csv_log):
+    argv = [str(csv_log), "--no-plots", "--max-evaluations", "2"]
+    assert identify_main([*argv, "--out", str(tmp_path / "shown")]) == 4
+    err = capsys.readouterr().err
+    assert "solver evaluations (at most 2): " in err and "2eval" in err and "cost " in err
+    assert identify_main([*argv, "--out", str(tmp_path / "quiet"), "--quiet"]) == 4
+    assert "solver evaluations" not in capsys.readouterr().err
+
+
+def test_identify_help_has_the_exit_statuses(capsys):
+    with pytest.raises(SystemExit):
+        identify_main(["--help"])
+    assert "4  tuning.identify: a failed identification" in capsys.readouterr().out
+
+
+def test_a_plot_that_fails_after_the_result_exits_5(tmp_path, capsys, csv_log, monkeypatch):
+    import tuning.identify
+
+    def broken(path, fit):
+        raise RuntimeError("no display")
+
+    monkeypatch.setattr(tuning.identify, "plot_replay", broken)
+    out = tmp_path / "id"
+    assert identify_main([str(csv_log), "--out", str(out), "--quiet"]) == 5
+    assert "WARNING: identification.png failed (RuntimeError: no display)" in (
+        capsys.readouterr().err
+    )
+    assert not json.loads((out / "identified.json").read_text())["verdict"]["failed"]
 
 
 @pytest.mark.parametrize(
@@ -58,8 +156,9 @@ def test_a_bag_is_identified_from_the_command_line(tmp_path):
     save_scenario(figure_eight(guess_scenario()), tmp_path / "base.json")
     out = tmp_path / "id"
     argv = [str(tmp_path / "run"), "--base", str(tmp_path / "base.json"), "--out", str(out)]
-    assert identify_main(argv) == 0
+    assert identify_main(argv) == 0  # a passing fit
     found = json.loads((out / "identified.json").read_text())
+    assert found["verdict"] == {"failed": False, "causes": [], "advice": "", "notes": []}
     assert found["robot_stderr"]["m_g"] > 0 and found["robot_stderr"]["i_d"] is None
     assert abs(found["robot"]["m_g"] - 13.0) <= 4 * found["robot_stderr"]["m_g"]
     assert found["prediction"]["identified_m"] < found["prediction"]["base_m"] / 5
@@ -68,7 +167,8 @@ def test_a_bag_is_identified_from_the_command_line(tmp_path):
 
 @pytest.mark.slow
 def test_the_tuner_tunes_for_an_identified_scenario_and_exports(tmp_path):
-    from tuning.run import controller_of, tune
+    from tuning.preflight import controller_of
+    from tuning.run import tune
 
     identified = {
         "scenario": json.loads(json.dumps(_scenario_dict())),

@@ -185,3 +185,22 @@ def test_a_failed_step_after_the_run_loses_nothing_and_exits_5(tmp_path, monkeyp
     assert saved["fl_initial_gains"] is None
     config = json.loads((out / "config.json").read_text())
     assert config["adaptation"] is None and config["kinematic_law"] is None
+
+
+def test_a_failed_identification_is_refused_unless_accepted(tmp_path, capsys):
+    from wmrjax.scenario_file import scenario_to_dict
+
+    failed = {
+        "scenario": scenario_to_dict(w.paper_scenario()),
+        "verdict": {"failed": True, "causes": ["on the box: robot.m_g = 0.1"]},
+    }
+    path = tmp_path / "identified.json"
+    path.write_text(json.dumps(failed))
+    out = tmp_path / "run"
+    err = _usage_error(capsys, [*TINY, "--scenario", str(path), "--out", str(out)])
+    assert "is a failed identification (on the box: robot.m_g = 0.1)" in err
+    assert "--accept-failed-identification" in err and not out.exists()
+    accepted = TuneConfig(scenario=str(path), accept_failed_identification=True)
+    preflight(accepted, w.Robust(), w.Gains.paper())  # taken as the user says
+    with pytest.raises(ValueError, match="--accept-failed-identification needs --scenario"):
+        TuneConfig(accept_failed_identification=True).checked()

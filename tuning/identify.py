@@ -10,12 +10,18 @@ disturbance known) to the log by least squares through the plant, driven by the 
 torques (wmrjax.identify: windows of free initial states, RK4, scipy's trust-region
 solver, the Jacobian by JAX). Writes identified.json (the true robot as "robot" with
 "robot_stderr", the slip model found, every entry with its standard error, residuals,
-2 s open-loop prediction errors) and identification.png (logged against replayed pose and
-wheel speeds) to --out.
+2 s open-loop prediction errors, the verdict) and identification.png (logged against
+replayed pose and wheel speeds) to --out.
+
+The verdict: a fit fails where its residuals are above 1.5 noise levels on a channel,
+where its 2 s prediction error is not at most half the base's (unless the base already
+explains the log), where an identifiable entry ends on its box, or where the solver
+stops at --max-evaluations. A failed fit prints a WARNING for each cause and what to
+try, writes identified.json marked failed (tuning.optimize --scenario refuses it unless
+--accept-failed-identification), and exits 4.
 """
 
 import argparse
-import datetime
 import json
 import sys
 from pathlib import Path
@@ -23,6 +29,18 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from tuning.cli import (
+    AFTER_RUN_FAILED,
+    DONE,
+    EXIT_HELP,
+    FAILED_IDENTIFICATION,
+    USAGE,
+    add_out_flags,
+    add_quiet_flag,
+    output_dir,
+    progress,
+    warn,
+)
 from tuning.outputs import write_json
 from wmrjax.compile_cache import add_compile_cache_flag, enable_compile_cache
 from wmrjax.identify import (
@@ -31,16 +49,17 @@ from wmrjax.identify import (
     STATE,
     TORQUE_CURVATURE,
     Identification,
+    check_identify,
     guess_scenario,
     identify,
     knotted,
-    prediction_error,
+    verdict,
 )
 from wmrjax.logs import LogNoise, RobotLog, read_bag, read_csv
 from wmrjax.plants import PLANTS
 from wmrjax.scenario_file import load_scenario
 
-PREDICTION_HORIZON = 2.0  # s, of the open-loop predictions reported
+WRITES = ("identified.json", "identification.png")  # what a run writes to --out
 LOG_HELP = """\
 the log (docs/robot.md): a CSV file with a header naming at least
 t,x,y,theta,wheel_speed_r,wheel_speed_l,torque_r,torque_l (s, m, m, rad, rad/s, rad/s, N·m,
@@ -66,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m tuning.identify",
         description=__doc__,
+        epilog=EXIT_HELP,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("log", metavar="LOG", help=LOG_HELP)
@@ -149,7 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-plots", dest="plots", action="store_false", help="skip the PNG")
     add_compile_cache_flag(p)
-    p.add_argument("--out", metavar="DIR", help="output directory (default: a fresh one)")
+    add_out_flags(p, "a fresh ./wmrjax-runs/identify-<time>")
+    add_quiet_flag(p)
     return p
 
 
@@ -187,6 +208,7 @@ def _table(fit: Identification) -> str:
 
 
 def main(argv=None) -> int:
+    """The command line; returns its exit status (`tuning.cli.EXIT_HELP`)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.knots is not None and args.knots < 2:
@@ -198,8 +220,7 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", True)
     if args.compile_cache:
         enable_compile_cache()
-    out = Path(args.out or f"wmrjax-runs/identify-{datetime.datetime.now():%Y%m%d-%H%M%S}")
-    try:
+    try:  # every setting before the fit: a usage error writes nothing
         log = read_log(args.log, args)
         base = load_scenario(args.base) if args.base else guess_scenario()
         if args.knots:
@@ -208,57 +229,71 @@ def main(argv=None) -> int:
             leaves = tuple(args.params.split(","))
         else:
             leaves = KNOT_LEAVES if args.knots else DEFAULT_LEAVES
-        noise = LogNoise(args.pose_noise, args.heading_noise, args.wheel_speed_noise, 0.0)
-        plant = PLANTS[args.plant]
-        fit = identify(
-            log,
-            base,
-            leaves,
-            plant=plant,
-            noise=noise,
+        settings = dict(
+            noise=LogNoise(args.pose_noise, args.heading_noise, args.wheel_speed_noise, 0.0),
             window=args.window,
             substeps=args.substeps,
             torque_curvature=args.torque_curvature,
             max_evaluations=args.max_evaluations,
         )
+        check_identify(log, base, leaves, **settings)
+        out = output_dir(args.out, "identify", WRITES, overwrite=args.overwrite)
     except (ValueError, OSError, ImportError) as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
-    options = dict(plant=plant, substeps=args.substeps, torque_curvature=args.torque_curvature)
-    try:
-        prediction = {
-            "horizon_s": PREDICTION_HORIZON,
-            "base_m": prediction_error(base, log, horizon=PREDICTION_HORIZON, **options),
-            "identified_m": prediction_error(
-                fit.scenario, log, horizon=PREDICTION_HORIZON, **options
-            ),
-        }
-    except ValueError as exc:  # a log too short, or too fast, for 2 s segments
-        print(f"no {PREDICTION_HORIZON} s prediction errors: {exc}", file=sys.stderr)
-        prediction = None
-    out.mkdir(parents=True, exist_ok=True)
-    result = {**fit.to_dict(), "prediction": prediction, "log": str(args.log), "plant": args.plant}
+        return USAGE
+    limit = f"solver evaluations (at most {args.max_evaluations})"  # no time left: a limit only
+    evaluations = progress(None, limit, quiet=args.quiet, unit="eval")
+    with evaluations:
+
+        def show(cost: float) -> None:
+            evaluations.set_postfix_str(f"cost {cost:.6g}", refresh=False)
+            evaluations.update(1)
+
+        fit = identify(log, base, leaves, plant=PLANTS[args.plant], on_evaluation=show, **settings)
+    judged = verdict(fit)
+    result = {**fit.to_dict(), "log": str(args.log), "plant": args.plant}
     write_json(out / "identified.json", result)
+    _report(fit, judged, args.window)
+    print(f"wrote {out / 'identified.json'}")
+    status = DONE
     if args.plots:
-        plot_replay(out / "identification.png", fit)
+        try:
+            plot_replay(out / "identification.png", fit)
+        except Exception as exc:  # the result is written: a plot never loses it
+            warn(
+                f"identification.png failed ({type(exc).__name__}: {exc}); identified.json "
+                "is written"
+            )
+            status = AFTER_RUN_FAILED
+    if judged.failed:
+        for cause in judged.causes:
+            warn(f"failed identification: {cause}")
+        warn(f"what to try, by cause: {judged.advice}")
+        warn(
+            "identified.json is marked failed: tuning.optimize --scenario refuses it unless "
+            "--accept-failed-identification"
+        )
+        return FAILED_IDENTIFICATION
+    return status
+
+
+def _report(fit: Identification, judged, window: float) -> None:
+    """The table, the counts, the residuals, the predictions and the verdict, on stdout."""
     print(_table(fit))
     print(
-        f"{fit.windows} windows of {args.window} s ({fit.windows_left_out} left out), "
+        f"{fit.windows} windows of {window} s ({fit.windows_left_out} left out), "
         f"{fit.evaluations} evaluations, {fit.wall_s:.1f} s: {fit.solver}"
     )
-    print("residual RMS / noise: " + json.dumps(result["residual_rms_over_noise"]))
-    if prediction:
+    over_noise = dict(zip(STATE, np.round(fit.residual_rms_sigma, 4).tolist(), strict=True))
+    print("residual RMS / noise: " + json.dumps(over_noise))
+    if fit.prediction:
         print(
-            f"2 s open-loop prediction, RMS position error: base {prediction['base_m']:.4f} m, "
-            f"identified {prediction['identified_m']:.4f} m"
+            f"{fit.prediction.horizon_s:g} s open-loop prediction, RMS position error: base "
+            f"{fit.prediction.base_m:.4f} m, identified {fit.prediction.identified_m:.4f} m"
         )
-    if not fit.converged:
-        print("WARNING: the solver stopped at --max-evaluations: not converged", file=sys.stderr)
-    if fit.at_bound.any():
-        bounded = [n for n, b in zip(fit.names, fit.at_bound, strict=True) if b]
-        print(f"WARNING: on their box, standard errors do not hold: {bounded}", file=sys.stderr)
-    print(f"wrote {out / 'identified.json'}")
-    return 0
+    for note in judged.notes:
+        print(f"note: {note}")
+    print(f"verdict: {'FAILED' if judged.failed else 'passed'}")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ from wmrjax.costs import CostConfig, Costs
 from wmrjax.divergence import DivergenceLimits, Reason
 from wmrjax.feedback_linearization import FeedbackLinearization
 from wmrjax.gains import Gains, gain_space
-from wmrjax.identify import Identification, identify
+from wmrjax.identify import Identification, Verdict, identify, verdict
 from wmrjax.logs import LogNoise, RobotLog, log_from_trajectory, read_bag, read_csv
 from wmrjax.metrics import Metrics, trajectory_metrics
 from wmrjax.plant import plant_rates
@@ -86,6 +86,8 @@ __all__ = [
     "gain_space",
     "heavier_robot",
     "identify",
+    "verdict",
+    "Verdict",
     "load_scenario",
     "log_from_trajectory",
     "mass_matrix",

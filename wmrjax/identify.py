@@ -17,11 +17,18 @@ What the plant's dynamics depend on, with the geometry (a, b, c, r) known: m_G (
 B(v)'s coefficient m_G a r²/2b), I_G + 2 I_D and m_W r² + I_W (through M's entries).
 `ROBOT_LEAVES` fits m_G, I_G and I_W and holds I_D and m_W at the base scenario's: their
 shares of the two sums go to I_G and I_W.
+
+A fit can be wrong while its solver succeeds: `verdict` says whether it explains its log
+(residuals near the noise, predictions better than the base's, no entry on its box, a
+solver that converged) and, if not, why and what to try.
 """
 
 import dataclasses
+import functools
 import math
 import time
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -47,6 +54,9 @@ STATE = ("x", "y", "theta", "wheel_speed_r", "wheel_speed_l")  # residual channe
 SPEED_FLOOR = 0.1  # wheel-speed noise floor, as a fraction of the log's RMS wheel speed
 TORQUE_CURVATURE = 1.0  # N·m, the largest second difference of the logged torque a window keeps
 SINGULAR = 1e-10  # eigenvalue of the scaled JᵀJ, relative to its largest, counted as 0
+PREDICTION_HORIZON = 2.0  # s, of the open-loop predictions that the verdict compares
+RESIDUAL_LIMIT = 1.5  # noise levels: a channel whose residual RMS is above it is not explained
+PREDICTION_GAIN = 0.5  # the fit's prediction error must be at most this fraction of the base's
 
 
 def _without_slip_sinusoids(scenario: Scenario) -> Scenario:
@@ -194,6 +204,37 @@ def replay(scenario: Scenario, plant: Plant, state0: Array, t: Array, torque: Ar
     return jnp.concatenate([state0[None], states])
 
 
+class Prediction(NamedTuple):
+    """Open-loop predictions over the log (`prediction_error`).
+
+    Fields:
+        horizon_s: s, each prediction's length.
+        base_m: m, the RMS position error of the base scenario's.
+        identified_m: m, the same of the identified scenario's.
+    """
+
+    horizon_s: float
+    base_m: float
+    identified_m: float
+
+
+class Verdict(NamedTuple):
+    """Whether an identification explains its log (`verdict`).
+
+    Fields:
+        failed: True where any cause holds: the fit must not be used as the robot.
+        causes: one sentence per reason it failed (empty if it did not).
+        advice: what to try, by cause ("residuals: ...; solver: ..."; "" if none), in
+            tuning.identify's flags.
+        notes: what could not be judged (a log too short for a prediction).
+    """
+
+    failed: bool
+    causes: tuple[str, ...]
+    advice: str
+    notes: tuple[str, ...]
+
+
 @dataclasses.dataclass
 class Identification:
     """What `identify` found.
@@ -203,13 +244,16 @@ class Identification:
     not identifiable); identifiable: (size,) bool; dynamics, dynamics_stderr: (3,)
     kg·m², `DYNAMICS` of the fitted robot; residual_rms: per channel of `STATE` in its
     units (m, rad, rad/s); residual_rms_sigma: the same over its noise level (≈ 1 for a
-    model that explains the log); replay_t, replay: (K·W,) s and (K·W, 5), the windows'
-    predictions; measured: the log's samples at those times; windows (fitted),
-    windows_left_out (`Windows`), samples, evaluations: counts; wall_s: s; converged:
-    whether the solver met a tolerance (not its evaluation limit); at_bound: (size,) bool,
-    entries on their box (their standard errors do not hold there); solver: scipy's
-    message. dynamics_stderr is inf where the dynamics depend on an entry that is not
-    identifiable, NaN where they depend on no fitted entry.
+    model that explains the log); base_residual_rms_sigma: the same of the base, the
+    residuals at its values and the windows' fitted states (no solver step of its own);
+    prediction: the `PREDICTION_HORIZON` s predictions of the base and of the fit (None
+    where the log holds no such segment whose torques it resolves); replay_t, replay:
+    (K·W,) s and (K·W, 5), the windows' predictions; measured: the log's samples at
+    those times; windows (fitted), windows_left_out (`Windows`), samples, evaluations:
+    counts; wall_s: s; converged: whether the solver met a tolerance (not its evaluation
+    limit); at_bound: (size,) bool, entries on their box (their standard errors do not
+    hold there); solver: scipy's message. dynamics_stderr is inf where the dynamics
+    depend on an entry that is not identifiable, NaN where they depend on no fitted entry.
     """
 
     space: ScenarioSpace
@@ -222,6 +266,8 @@ class Identification:
     dynamics_stderr: np.ndarray
     residual_rms: np.ndarray
     residual_rms_sigma: np.ndarray
+    base_residual_rms_sigma: np.ndarray
+    prediction: Prediction | None
     replay_t: np.ndarray
     replay: np.ndarray
     measured: np.ndarray
@@ -253,7 +299,9 @@ class Identification:
         """What identified.json holds: the true robot as `robot` (SI units) with
         `robot_stderr`, `dynamics` with theirs, the slips and disturbance found, every
         fitted entry, the spread by leaf that the tuner draws from (`spread`), the
-        residuals and the counts; `scenario` is the whole scenario found."""
+        residuals (the fit's and the base's), the predictions, the counts and the
+        `verdict` (`load_identified` refuses a failed one); `scenario` is the whole
+        scenario found."""
         found = scenario_to_dict(self.scenario)
         spread = {
             name: {"kind": type(domain).__name__, "stderr": _finite(value)}
@@ -292,6 +340,10 @@ class Identification:
             "residual_rms_over_noise": dict(
                 zip(STATE, self.residual_rms_sigma.tolist(), strict=True)
             ),
+            "base_residual_rms_over_noise": dict(
+                zip(STATE, self.base_residual_rms_sigma.tolist(), strict=True)
+            ),
+            "prediction": None if self.prediction is None else self.prediction._asdict(),
             "windows": self.windows,
             "windows_left_out": self.windows_left_out,
             "samples": self.samples,
@@ -299,8 +351,70 @@ class Identification:
             "converged": self.converged,
             "wall_time_s": self.wall_s,
             "solver": self.solver,
+            "verdict": verdict(self)._asdict(),
             "scenario": found,
         }
+
+
+_ADVICE = {
+    "residuals": "knots for slips of a shape the sinusoids cannot hold (--knots COUNT), "
+    "another --plant, and check the log's units (s, m, rad, rad/s, N·m) and noise levels "
+    "(--pose-noise, --heading-noise, --wheel-speed-noise)",
+    "prediction": "knots (--knots), another --plant, or a --base nearer the robot",
+    "box": "a --base nearer the robot (a mass or inertia may move from 1/100 to 100 times "
+    "the base's), or a model that can explain the log (--knots, --plant)",
+    "solver": "more --max-evaluations, or a --base nearer the robot",
+}  # what to try, by cause (tuning.identify's flags)
+
+
+def verdict(fit: Identification) -> Verdict:
+    """Whether `fit` explains its log. It is failed, with a cause for each, where:
+    a channel's residual RMS is above `RESIDUAL_LIMIT` noise levels; its
+    `PREDICTION_HORIZON` s prediction error is not at most `PREDICTION_GAIN` × the
+    base's (unless the base's residuals are all within `RESIDUAL_LIMIT`: the base
+    already explains the log); an identifiable entry is on its box; or the solver
+    stopped at its evaluation limit. A log without a prediction is judged on the rest."""
+    causes, kinds, notes = [], [], []
+    high = [
+        f"{name} {value:.3g}"
+        for name, value in zip(STATE, fit.residual_rms_sigma, strict=True)
+        if not value <= RESIDUAL_LIMIT  # NaN too
+    ]
+    if high:
+        causes.append(f"residual RMS above {RESIDUAL_LIMIT} noise levels: {', '.join(high)}")
+        kinds.append("residuals")
+    base_explains = bool(np.all(fit.base_residual_rms_sigma <= RESIDUAL_LIMIT))
+    p = fit.prediction
+    if p is None:
+        notes.append(
+            f"no {PREDICTION_HORIZON:g} s prediction: the log holds no {PREDICTION_HORIZON:g} s "
+            "segment whose torques it resolves; judged on the rest"
+        )
+    elif not base_explains and not p.identified_m <= PREDICTION_GAIN * p.base_m:
+        worst = float(np.max(fit.base_residual_rms_sigma))
+        causes.append(
+            f"{p.horizon_s:g} s prediction error {p.identified_m:.4g} m, not at most "
+            f"{PREDICTION_GAIN:g} of the base's {p.base_m:.4g} m (whose residuals reach "
+            f"{worst:.3g} noise levels)"
+        )
+        kinds.append("prediction")
+    bounded = [
+        f"{name} = {value:.4g}"
+        for name, value, on, seen in zip(
+            fit.names, fit.estimate, fit.at_bound, fit.identifiable, strict=True
+        )
+        if on and seen
+    ]
+    if bounded:
+        causes.append(f"on the box: {', '.join(bounded)}")
+        kinds.append("box")
+    if not fit.converged:
+        causes.append(
+            f"the solver stopped at its evaluation limit ({fit.evaluations}) before converging"
+        )
+        kinds.append("solver")
+    advice = "; ".join(f"{kind}: {_ADVICE[kind]}" for kind in kinds)
+    return Verdict(bool(causes), tuple(causes), advice, tuple(notes))
 
 
 def natural(space: ScenarioSpace, theta: Array) -> Array:
@@ -320,12 +434,20 @@ def _finite(value):
     return entry(np.asarray(value, dtype=float).tolist())
 
 
-def load_identified(path) -> tuple[Scenario, dict]:
+def load_identified(path, accept_failed: bool = False) -> tuple[Scenario, dict]:
     """(scenario, spread) of an identified.json; a plain scenario file (`save_scenario`)
-    gives an empty spread."""
+    gives an empty spread. A file whose verdict is failed raises ValueError naming its
+    causes, unless accept_failed."""
     data = load_json(path, lambda d: d)
-    spread = data.get("spread", {}) if isinstance(data, dict) else {}
-    return load_scenario(path), spread
+    data = data if isinstance(data, dict) else {}
+    judged = data.get("verdict") or {}
+    if judged.get("failed") and not accept_failed:
+        causes = "; ".join(judged.get("causes", ()))
+        raise ValueError(
+            f"{path} is a failed identification ({causes}): identify again (tuning.identify's "
+            "WARNING says what to try), or --accept-failed-identification to use it anyway"
+        )
+    return load_scenario(path), data.get("spread", {})
 
 
 def draws_around(scenario: Scenario, spread: dict, key: Array, n: int, widen: float = 1.0):
@@ -359,30 +481,87 @@ def prediction_error(
     log: RobotLog,
     *,
     plant: Plant = PaperPlant(),
-    horizon: float = 2.0,
+    horizon: float = PREDICTION_HORIZON,
     substeps: int = 2,
     torque_curvature: float = TORQUE_CURVATURE,
 ) -> float:
     """m, RMS position error of open-loop predictions over `horizon` s: the log cut into
     segments of that length (those whose torque the samples resolve, as in `Windows`),
-    each replayed from its first logged state under the logged torques."""
+    each replayed from its first logged state under the logged torques. ValueError
+    where the log holds no such segment."""
     segments = Windows.of(log, horizon, LogNoise(), torque_curvature)
-    predict = jax.jit(jax.vmap(lambda x0, t, tau: replay(scenario, plant, x0, t, tau, substeps)))
+    return _position_error(scenario, segments, plant, substeps)
+
+
+def _position_error(scenario: Scenario, segments: Windows, plant: Plant, substeps: int) -> float:
     states = np.asarray(
-        predict(
+        _predict(
+            scenario,
             jnp.asarray(segments.measured[:, 0]),
             jnp.asarray(segments.t),
             jnp.asarray(segments.torque),
+            plant=plant,
+            substeps=substeps,
         )
     )
     error = states[..., :2] - segments.measured[..., :2]
     return float(np.sqrt(np.mean(np.sum(error**2, axis=-1))))
 
 
+@functools.partial(jax.jit, static_argnames=("plant", "substeps"))
+def _predict(scenario, state0, t, torque, *, plant, substeps):
+    """`replay` of each segment (vmapped), one program for every scenario."""
+    one = functools.partial(replay, scenario, plant, substeps=substeps)
+    return jax.vmap(one)(state0, t, torque)
+
+
+def _prediction(
+    base: Scenario,
+    found: Scenario,
+    log: RobotLog,
+    plant: Plant,
+    substeps: int,
+    torque_curvature: float,
+) -> Prediction | None:
+    try:
+        segments = Windows.of(log, PREDICTION_HORIZON, LogNoise(), torque_curvature)
+    except ValueError:  # the log is shorter, or no segment's torques are resolved
+        return None
+    return Prediction(
+        PREDICTION_HORIZON,
+        _position_error(base, segments, plant, substeps),
+        _position_error(found, segments, plant, substeps),
+    )
+
+
 def _space_of(leaves, base: Scenario) -> ScenarioSpace:
     if isinstance(leaves, ScenarioSpace):
         return leaves
     return ScenarioSpace(base, {leaf: default_domain(leaf, base) for leaf in leaves})
+
+
+def check_identify(
+    log: RobotLog,
+    base: Scenario,
+    leaves=DEFAULT_LEAVES,
+    *,
+    noise: LogNoise = LogNoise(),
+    window: float = 0.5,
+    substeps: int = 2,
+    torque_curvature: float = TORQUE_CURVATURE,
+    max_evaluations: int = 100,
+) -> tuple[ScenarioSpace, Windows]:
+    """(the space, the windows) that `identify` fits with these arguments (its own), or
+    a ValueError naming the first that is wrong; cheap, nothing compiled."""
+    if substeps < 1:
+        raise ValueError(f"substeps must be >= 1, got {substeps}")
+    if max_evaluations < 1:
+        raise ValueError(f"max_evaluations must be >= 1, got {max_evaluations}")
+    if jnp.result_type(float) != jnp.float64:
+        raise ValueError("identify needs float64: jax.config.update('jax_enable_x64', True)")
+    log.check()
+    noise.check()
+    return _space_of(leaves, base), Windows.of(log, window, noise, torque_curvature)
 
 
 def identify(
@@ -396,8 +575,9 @@ def identify(
     substeps: int = 2,
     torque_curvature: float = TORQUE_CURVATURE,
     max_evaluations: int = 100,
+    on_evaluation: Callable[[float], None] | None = None,
 ) -> Identification:
-    """Fit `leaves` of `base` to `log` (see the module docstring).
+    """Fit `leaves` of `base` to `log` (see the module docstring); `verdict` judges it.
 
     base: a single `Scenario`, the model before identification (its fitted leaves the
     starting point; its target and controller model are not used); leaves: leaf paths
@@ -406,17 +586,22 @@ def identify(
     length of each free-start window; substeps: RK4 steps per sample interval;
     torque_curvature: N·m, windows whose logged torque has a larger second difference
     are left out (fast torques that the log's samples do not resolve, e.g. a transient);
-    max_evaluations: of the residuals, for scipy.
+    max_evaluations: of the residuals, for scipy; on_evaluation: called with the cost
+    ½‖r‖² (r: the residuals over their noise) after each of the solver's evaluations.
     """
     import scipy.optimize  # here: `import wmrjax` need not load it
 
     started = time.perf_counter()
-    if substeps < 1:
-        raise ValueError(f"substeps must be >= 1, got {substeps}")
-    if jnp.result_type(float) != jnp.float64:
-        raise ValueError("identify needs float64: jax.config.update('jax_enable_x64', True)")
-    space = _space_of(leaves, base)
-    data = Windows.of(log, window, noise, torque_curvature)
+    space, data = check_identify(
+        log,
+        base,
+        leaves,
+        noise=noise,
+        window=window,
+        substeps=substeps,
+        torque_curvature=torque_curvature,
+        max_evaluations=max_evaluations,
+    )
     count, width = data.t.shape
     size = space.size
     arrays = tuple(jnp.asarray(a) for a in (data.t, data.torque, data.measured, data.sigma))
@@ -462,8 +647,14 @@ def identify(
         z[free] = z_free
         return z
 
+    def solver_residuals(z_free):
+        r = residuals(full(z_free))
+        if on_evaluation is not None:
+            on_evaluation(0.5 * float(r @ r))
+        return r
+
     fit = scipy.optimize.least_squares(
-        lambda zf: residuals(full(zf)),
+        solver_residuals,
         z0[free],
         jac=lambda zf: jacobian(full(zf))[:, free],
         bounds=(bounds[0][free], bounds[1][free]),
@@ -492,6 +683,9 @@ def identify(
     dynamics_stderr = np.where(np.any(moved & identifiable, axis=1), dynamics_stderr, np.nan)
     weighted = residuals(z).reshape(count, width, 5)
     error = (weighted * data.sigma).reshape(-1, 5)
+    # the base's leaves with the windows' states found: the first logged states' noise
+    # would carry through each window (≈ 1.4 noise levels for a base that is the truth)
+    base_weighted = residuals(np.concatenate([z0[:size], z[size:]])).reshape(-1, 5)
     return Identification(
         space=space,
         scenario=scenario,
@@ -502,7 +696,9 @@ def identify(
         dynamics=np.asarray(dynamics_of(scenario.robot)),
         dynamics_stderr=dynamics_stderr,
         residual_rms=np.sqrt(np.mean(error**2, axis=0)),
-        residual_rms_sigma=np.sqrt(np.mean((error / data.sigma.reshape(-1, 5)) ** 2, axis=0)),
+        residual_rms_sigma=np.sqrt(np.mean(weighted.reshape(-1, 5) ** 2, axis=0)),
+        base_residual_rms_sigma=np.sqrt(np.mean(base_weighted**2, axis=0)),
+        prediction=_prediction(base, scenario, log, plant, substeps, torque_curvature),
         replay_t=data.t.ravel(),
         replay=(data.measured + weighted * data.sigma).reshape(-1, 5),
         measured=data.measured.reshape(-1, 5),

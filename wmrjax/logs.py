@@ -27,6 +27,7 @@ POSE_TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped")
 JOINT_STATE = "sensor_msgs/msg/JointState"
 RIGHT_JOINT, LEFT_JOINT = "wheel_right_joint", "wheel_left_joint"
 ODOM_FRAME, BASE_FRAME = "odom", "base_link"  # the frames write_bag names
+SLOWEST_STEP = 1.0  # s: a median step between samples this long or longer is taken for ms
 
 
 class RobotLog(NamedTuple):
@@ -47,13 +48,22 @@ class RobotLog(NamedTuple):
     torque: np.ndarray
     target: np.ndarray | None = None
 
-    def check(self) -> "RobotLog":
+    def check(self, lines=None) -> "RobotLog":
         """The log itself; ValueError naming the first field whose shape is wrong, that
-        is not finite, or a t that does not increase or a θ that jumps by more than π."""
+        is not finite, a t that does not increase or looks like milliseconds (a median
+        step of `SLOWEST_STEP` or more), or a θ that jumps by more than π.
+
+        lines: (N,) the file line of each sample (a CSV's, header = line 1), named in
+        the errors in place of the sample's 0-based index; None: the index.
+        """
         t = np.asarray(self.t)
         if t.ndim != 1 or t.shape[0] < 2:
             raise ValueError(f"log.t must have shape (N,) with N >= 2, got {t.shape}")
         n = t.shape[0]
+
+        def at(i: int) -> str:
+            return f"sample {i}" if lines is None else f"line {lines[i]}"
+
         shapes = {"t": (n,), "pose": (n, 3), "wheel_speed": (n, 2), "torque": (n, 2)}
         if self.target is not None:
             shapes["target"] = (n, 2)
@@ -64,20 +74,25 @@ class RobotLog(NamedTuple):
             bad = ~np.isfinite(value).reshape(n, -1).all(axis=1)
             if bad.any():
                 i = int(np.argmax(bad))
-                raise ValueError(f"log.{name} must be finite; sample {i} is {value[i]}")
+                raise ValueError(f"log.{name} must be finite; {at(i)} is {value[i].tolist()}")
         steps = np.diff(t)
         if not (steps > 0).all():
             i = int(np.argmax(steps <= 0))
             raise ValueError(
-                f"log.t must be strictly increasing; t[{i + 1}] = {t[i + 1]} s "
-                f"follows t[{i}] = {t[i]} s"
+                f"log.t must be strictly increasing; t = {t[i + 1]} s at {at(i + 1)} "
+                f"follows t = {t[i]} s at {at(i)}"
+            )
+        if np.median(steps) >= SLOWEST_STEP:
+            raise ValueError(
+                f"log.t looks like milliseconds (its median step is {np.median(steps):g}): "
+                f"t must be in seconds, its samples less than {SLOWEST_STEP:g} s apart"
             )
         turns = np.abs(np.diff(np.asarray(self.pose)[:, 2]))
         if (turns > math.pi).any():
             i = int(np.argmax(turns > math.pi))
             raise ValueError(
                 f"log.pose θ must be unwrapped (np.unwrap); it jumps by {turns[i]} rad "
-                f"from sample {i} to {i + 1}"
+                f"from {at(i)} to {at(i + 1)}"
             )
         return self
 
@@ -87,8 +102,8 @@ class RobotLog(NamedTuple):
         return float(np.median(np.diff(self.t)))
 
 
-def _log(t, pose, wheel_speed, torque, target=None) -> RobotLog:
-    """A checked `RobotLog` of float64 arrays, θ unwrapped."""
+def _log(t, pose, wheel_speed, torque, target=None, lines=None) -> RobotLog:
+    """A checked `RobotLog` of float64 arrays, θ unwrapped; lines: as `RobotLog.check`."""
     pose = np.array(pose, np.float64)
     pose[:, 2] = np.unwrap(pose[:, 2])
     log = RobotLog(
@@ -98,16 +113,19 @@ def _log(t, pose, wheel_speed, torque, target=None) -> RobotLog:
         np.asarray(torque, np.float64),
         None if target is None else np.asarray(target, np.float64),
     )
-    return log.check()
+    return log.check(lines)
 
 
 def read_csv(path) -> RobotLog:
     """The `RobotLog` in a CSV file: a header naming `CSV_COLUMNS` (units: s, m, m, rad,
     rad/s, rad/s, N·m, N·m) and, if the target was logged, `TARGET_COLUMNS` (m), in
-    any order, then one row per sample. Other columns are ignored; θ is unwrapped."""
+    any order, then one row per sample. Other columns are ignored; θ is unwrapped.
+    Blank lines are skipped; every error names the file's line (the header's is 1)."""
     with open(path, newline="") as file:
-        rows = [row for row in csv.reader(file) if row]
-    header = [name.strip() for name in rows[0]] if rows else []
+        reader = csv.reader(file)
+        numbered = [(reader.line_num, row) for row in reader if row]
+    header = [name.strip() for name in numbered[0][1]] if numbered else []
+    data = numbered[1:]
     missing = [name for name in CSV_COLUMNS if name not in header]
     if missing:
         raise ValueError(
@@ -121,29 +139,39 @@ def read_csv(path) -> RobotLog:
     repeated = [name for name in names if header.count(name) > 1]
     if repeated:
         raise ValueError(f"{path}: column(s) {', '.join(repeated)} appear more than once")
-    for line, row in enumerate(rows[1:], start=2):
+    for line, row in data:
         if len(row) != len(header):
-            raise ValueError(f"{path}: row {line} has {len(row)} fields, the header {len(header)}")
-    columns = {name: _column(path, rows, header.index(name), name) for name in names}
+            raise ValueError(f"{path}: line {line} has {len(row)} fields, the header {len(header)}")
+    columns = {name: _column(path, data, header.index(name), name) for name in names}
+
+    def pair(a: str, b: str) -> np.ndarray:
+        return np.stack([columns[a], columns[b]], axis=1)
+
     pose = np.stack([columns["x"], columns["y"], columns["theta"]], axis=1)
-    return _log(
-        columns["t"],
-        pose,
-        np.stack([columns["wheel_speed_r"], columns["wheel_speed_l"]], axis=1),
-        np.stack([columns["torque_r"], columns["torque_l"]], axis=1),
-        np.stack([columns["target_x"], columns["target_y"]], axis=1) if all(with_target) else None,
-    )
+    target = pair(*TARGET_COLUMNS) if all(with_target) else None
+    lines = [line for line, _ in data]
+    try:
+        return _log(
+            columns["t"],
+            pose,
+            pair("wheel_speed_r", "wheel_speed_l"),
+            pair("torque_r", "torque_l"),
+            target,
+            lines,
+        )
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
 
 
-def _column(path, rows: list[list[str]], index: int, name: str) -> np.ndarray:
-    """The numbers in field `index` (column `name`) of the rows after the header."""
+def _column(path, numbered: list[tuple[int, list[str]]], index: int, name: str) -> np.ndarray:
+    """The numbers in field `index` (column `name`) of the (line, row) pairs."""
     values = []
-    for line, row in enumerate(rows[1:], start=2):
+    for line, row in numbered:
         try:
             values.append(float(row[index]))
         except ValueError:
             raise ValueError(
-                f"{path}: column {name}, row {line}: {row[index]!r} is not a number"
+                f"{path}: line {line}, column {name}: {row[index]!r} is not a number"
             ) from None
     return np.array(values, np.float64)
 
