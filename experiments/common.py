@@ -24,11 +24,15 @@ def start_jax(compile_cache: bool) -> None:
 
 class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """The description and epilog as written; "(default: X)" after a flag's help where
-    the help does not say it and X is a value (not None or False)."""
+    the help does not say it and X is a value (not None, and not a switch's bool)."""
 
     def _get_help_string(self, action):
         text = action.help or ""
-        if "default" in text or any(action.default is v for v in (None, False, argparse.SUPPRESS)):
+        if (
+            "default" in text
+            or action.default in (None, argparse.SUPPRESS)
+            or isinstance(action.default, bool)
+        ):
             return text
         return f"{text} (default: %(default)s)"
 
@@ -57,30 +61,17 @@ def controller_from_flag(parser: argparse.ArgumentParser, spec: str, **options):
     given (not None); a bad spec, or an option that is not a field of the controller,
     is a usage error naming its flag."""
     from tuning.preflight import check_settings_apply
+    from wmrjax.control import Controller
     from wmrjax.registry import build_controller
+    from wmrjax.validation import check_component
 
     try:
         controller = build_controller(spec, **options)
+        check_component("controller", controller, Controller)
         check_settings_apply(controller, options)
     except (ValueError, ImportError, TypeError) as exc:
         parser.error(f"--controller {spec}: {exc}")
     return controller
-
-
-def params_from_flag(parser: argparse.ArgumentParser, controller, path, option: str = "--gains"):
-    """The controller's parameters in the JSON file at path, read with its space
-    (`space().load`, `check_params`); its `default_params()` for None. A bad file is a
-    usage error naming `option`, the flag that gave the path."""
-    if path is None:
-        return controller.default_params()
-    try:
-        params = controller.space().load(path)
-        controller.check_params(params)
-    except OSError as exc:
-        parser.error(f"{option} {path}: {exc.strerror}")
-    except ValueError as exc:  # the space's message starts with the path: said once
-        parser.error(f"{option} {path}: {str(exc).removeprefix(f'{path}: ')}")
-    return params
 
 
 def checked_out(parser: argparse.ArgumentParser, args, name: str, writes: Iterable[str]) -> Path:

@@ -23,8 +23,8 @@ import json
 import time
 from pathlib import Path
 
-from experiments.common import after_run, checked_out, make_parser, params_from_flag, start_jax
-from tuning.cli import add_out_flags, add_quiet_flag, progress
+from experiments.common import after_run, checked_out, make_parser, start_jax
+from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
 from wmrjax.compile_cache import add_compile_cache_flag
 from wmrjax.export import FILE_NAMES
 

@@ -40,10 +40,9 @@ from experiments.common import (
     checked_out,
     controller_from_flag,
     make_parser,
-    params_from_flag,
     start_jax,
 )
-from tuning.cli import add_out_flags, add_quiet_flag, progress
+from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
 from wmrjax.compile_cache import add_compile_cache_flag
 
 SETTLE = 10.0  # s: where the paper reads its figures

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.common import after_run, checked_out, make_parser, params_from_flag, start_jax
-from tuning.cli import add_out_flags, add_quiet_flag, progress
+from experiments.common import after_run, checked_out, make_parser, start_jax
+from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
 from tuning.outputs import write_json
 from wmrjax.compile_cache import add_compile_cache_flag
 

@@ -34,10 +34,9 @@ from experiments.common import (
     checked_out,
     controller_from_flag,
     make_parser,
-    params_from_flag,
     start_jax,
 )
-from tuning.cli import add_out_flags, add_quiet_flag, progress
+from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
 from wmrjax.compile_cache import add_compile_cache_flag
 
 METHODS = ("gradient", "random", "cmaes")
@@ -123,6 +122,11 @@ def _settings(args, parser):
     if not 0 <= args.error_start < args.t_final or not 0 <= args.settle < args.t_final:
         parser.error("--error-start and --settle must lie in [0, --t-final)")
     return methods
+
+
+def _count(rollouts: int | None) -> str:
+    """Rollouts to a value, or "never" within the budget."""
+    return "never" if rollouts is None else str(rollouts)
 
 
 def summarise(results: list, threshold: float, budget: int) -> dict:
@@ -246,8 +250,8 @@ def main(argv=None) -> dict:
                 bar.update()
                 bar.write(
                     f"seed {seed} {method:8s} worst {result.values[result.worst()]:.4g}  "
-                    f"to threshold {result.rollouts_to(threshold)}  to divergence "
-                    f"{result.rollouts_to(math.inf)}  ({result.wall_s:.1f} s)"
+                    f"rollouts to threshold {_count(result.rollouts_to(threshold))}, to "
+                    f"divergence {_count(result.rollouts_to(math.inf))}  ({result.wall_s:.1f} s)"
                 )
     summary = {m: summarise(r, threshold, args.budget) for m, r in runs.items()}
     worst_method = max(runs, key=lambda m: max(r.values[r.worst()] for r in runs[m]))

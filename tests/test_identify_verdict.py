@@ -232,3 +232,14 @@ def test_the_experiment_reports_each_verdict(tmp_path, capsys):
     assert "verdict passed" in capsys.readouterr().out
     assert json.loads((tmp_path / "identification.json").read_text())["verdicts"][0]["causes"] == []
     assert (tmp_path / "notes.txt").read_text() == "kept"
+
+
+def test_an_entry_a_hair_inside_its_box_is_on_it():
+    """The solver's active set misses m_G = 0.100006 kg on a box from 0.1 kg (search
+    coordinates: its log); within BOX_TOLERANCE of the box width counts as on it."""
+    from wmrjax.identify import _near_bound
+
+    low, high = np.array([np.log(0.1), -np.inf, -np.inf]), np.array([np.log(100.0), np.inf, 5.0])
+    theta = np.array([np.log(0.100006), 0.0, 5.0])
+    assert _near_bound(theta, low, high).tolist() == [True, False, True]
+    assert not _near_bound(np.array([np.log(0.2), 0.0, 4.0]), low, high).any()

@@ -31,7 +31,8 @@ class MatrixGain(w.Controller):
         return w.ParamSpace({"kp": jnp.eye(2)}, {"kp": w.Real(-10.0, 10.0)})
 
     def __call__(self, target, pose, wheel_speed, state, params, model):
-        raise AssertionError("never rolled out: the export is refused before")
+        zero = jnp.zeros(2, pose.dtype)
+        return w.ControlOutput(params["kp"] @ zero, state, zero, zero)
 
 
 def _usage_error(capsys, argv, controller=None) -> str:
@@ -204,3 +205,35 @@ def test_a_failed_identification_is_refused_unless_accepted(tmp_path, capsys):
     preflight(accepted, w.Robust(), w.Gains.paper())  # taken as the user says
     with pytest.raises(ValueError, match="--accept-failed-identification needs --scenario"):
         TuneConfig(accept_failed_identification=True).checked()
+
+
+def test_a_tool_refuses_a_controller_it_cannot_roll_out_before_writing(tmp_path, capsys):
+    @dataclasses.dataclass(frozen=True)
+    class TupleOut(w.FeedbackLinearization):
+        def __call__(self, *args):
+            return tuple(super().__call__(*args))
+
+    @dataclasses.dataclass(frozen=True)
+    class Unhashable(w.FeedbackLinearization):
+        weights: list = dataclasses.field(default_factory=lambda: [1.0, 2.0])
+
+    out = tmp_path / "run"
+    err = _usage_error(capsys, [*TINY, "--out", str(out)], TupleOut())
+    assert "returned a tuple, not a wmrjax.ControlOutput" in err
+    err = _usage_error(capsys, [*TINY, "--out", str(out)], Unhashable())
+    assert "is a frozen dataclass, but unhashable: its field weights is a list" in err
+    assert not out.exists()
+
+
+def test_an_accepted_failed_identification_is_said_in_a_warning(tmp_path):
+    from tuning.preflight import accepted_failure
+
+    path = tmp_path / "identified.json"
+    path.write_text(json.dumps({"verdict": {"failed": True, "causes": ["x 5.07"]}}))
+    config = TuneConfig(scenario=str(path), accept_failed_identification=True)
+    assert accepted_failure(config) == [
+        f"--scenario {path} is a failed identification (x 5.07): tuned for all the same, as "
+        "--accept-failed-identification asks"
+    ]
+    path.write_text(json.dumps({"verdict": {"failed": False, "causes": []}}))
+    assert accepted_failure(config) == []

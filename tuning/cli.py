@@ -60,6 +60,30 @@ def add_quiet_flag(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def params_from_flag(parser: argparse.ArgumentParser, controller, path, option: str = "--gains"):
+    """The controller's parameters in the JSON file at path, read with its space
+    (`space().load`, `check_params`); its `default_params()` for None. A bad file is a
+    usage error naming `option`, the flag that gave the path, and so is a controller
+    that cannot be rolled out with them (`tuning.preflight.check_controller`)."""
+    from tuning.preflight import check_controller
+
+    if path is None:
+        params = controller.default_params()
+    else:
+        try:
+            params = controller.space().load(path)
+            controller.check_params(params)
+        except OSError as exc:
+            parser.error(f"{option} {path}: {exc.strerror}")
+        except ValueError as exc:  # the space's message starts with the path: said once
+            parser.error(f"{option} {path}: {str(exc).removeprefix(f'{path}: ')}")
+    try:
+        check_controller(controller, params)
+    except ValueError as exc:
+        parser.error(f"--controller: {exc}")
+    return params
+
+
 def fresh_name(name: str) -> Path:
     """./wmrjax-runs/<name>-<time>: a new run's default directory."""
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")

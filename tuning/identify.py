@@ -239,7 +239,7 @@ def main(argv=None) -> int:
         check_identify(log, base, leaves, **settings)
         out = output_dir(args.out, "identify", WRITES, overwrite=args.overwrite)
     except (ValueError, OSError, ImportError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)  # as parser.error, returned
         return USAGE
     limit = f"solver evaluations (at most {args.max_evaluations})"  # no time left: a limit only
     evaluations = progress(None, limit, quiet=args.quiet, unit="eval")

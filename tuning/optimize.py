@@ -39,6 +39,7 @@ from tuning.cli import (
     OutputDirError,
     add_quiet_flag,
     output_dir,
+    params_from_flag,
 )
 from tuning.config import LIMIT_DEPENDENT, TuneConfig, flag
 from wmrjax.compile_cache import add_compile_cache_flag, enable_compile_cache
@@ -77,7 +78,8 @@ every held-out mean (at dt/4) that the returned gains make worse.
 
 config file (--config FILE): a JSON object with any of the keys of config.json (the
 fields of tuning.config.TuneConfig: the options' names with "_" for "-", e.g. "t_final",
-"batch_size", "learning_rate"; "version" is the format's, 2), plus
+"batch_size"; --lr is "learning_rate", and a --no-X switch is the field X set to false,
+e.g. "plots": false for --no-plots; "version" is the format's, 2), plus
 "ranges": the scenario distribution, any fields of wmrjax.SampleRanges as [low, high]
 (the others keep their defaults), e.g.
   {"iterations": 60, "ranges": {"long_amp": [0.5, 2.5], "t_on": [1.0, 8.0]}}
@@ -240,23 +242,6 @@ def _controller(parser: argparse.ArgumentParser, config: TuneConfig):
         parser.error(f"--controller {config.controller}: {exc}")
 
 
-def _initial_params(parser: argparse.ArgumentParser, path: str | None, controller):
-    """The controller's default parameters, or those of --init-gains; a bad file is a
-    usage error."""
-    if path is None:
-        return controller.default_params()
-    try:
-        params = controller.space().load(path)
-        controller.check_params(params)
-    except OSError as exc:
-        parser.error(f"--init-gains {path}: {exc.strerror}")
-    except ValueError as exc:
-        parser.error(
-            f"--init-gains {exc}" if str(exc).startswith(path) else f"--init-gains {path}: {exc}"
-        )
-    return params
-
-
 def main(argv=None, controller=None) -> dict:
     """Run the tuner with the command line argv (default: sys.argv); returns result.json's dict.
 
@@ -280,7 +265,7 @@ def main(argv=None, controller=None) -> dict:
     from tuning.run import RUN_FILES, tune  # after the precision is set
 
     controller = controller or _controller(parser, config.checked())  # with the presets
-    params0 = _initial_params(parser, config.init_gains, controller)
+    params0 = params_from_flag(parser, controller, config.init_gains, "--init-gains")
     try:
         preflight(config, controller, params0)
         out = output_dir(out, "tune", RUN_FILES, overwrite=args.overwrite, resume=args.resume)

@@ -14,12 +14,16 @@ import jax
 
 from tuning.config import OBJECT, TuneConfig, flag
 from wmrjax.control import Controller
+from wmrjax.costs import CostConfig
 from wmrjax.export import check_exportable
-from wmrjax.identify import load_identified
+from wmrjax.identify import failure_causes, load_identified
 from wmrjax.plants import PLANTS
 from wmrjax.registry import CONTROLLERS, build_controller
+from wmrjax.rollout import rollout
 from wmrjax.saturation import SATURATIONS
-from wmrjax.space import ParamSpace
+from wmrjax.scenario import paper_scenario
+from wmrjax.space import ParamSpace, load_json
+from wmrjax.validation import check_component
 
 CONTROLLER_SETTINGS = ("adaptation", "kinematic_law")  # settings that are controller fields
 
@@ -72,13 +76,35 @@ def check_settings_apply(controller: Controller, settings: dict) -> None:
             )
 
 
+def check_controller(controller: Controller, params) -> None:
+    """A ValueError, in the user's terms, unless controller is a frozen, hashable
+    `wmrjax.Controller` that params fit and whose output the rollout integrates:
+    one step of the paper scenario is traced (`jax.eval_shape`: nothing is compiled
+    or computed), so that a faulty controller stops a tool before its first rollout."""
+    check_component("controller", controller, Controller)
+    controller.check_params(params)
+    step = CostConfig(error_start=0.0, settle=0.0)
+    try:
+        jax.eval_shape(
+            lambda p: rollout(controller, p, paper_scenario(), dt=1e-3, t_final=1e-3, cost=step),
+            params,
+        )
+    except ValueError:
+        raise
+    except Exception as exc:  # the user's code, traced: its own error, named as such
+        raise ValueError(
+            f"{controller!r} fails when traced for one step: {type(exc).__name__}: {exc}"
+        ) from exc
+
+
 def preflight(config: TuneConfig, controller: Controller, params0) -> None:
     """Raise ValueError naming the first setting of config that cannot run with
     controller from params0 (a config whose presets are not yet applied): the
-    controller settings, params0, the export of parameters of params0's shape
-    (node name and values), and --scenario's identification."""
+    controller itself (`check_controller`), its settings, params0, the export of
+    parameters of params0's shape (node name and values), and --scenario's
+    identification."""
+    check_controller(controller, params0)
     check_applies(config, controller)
-    controller.check_params(params0)
     if config.export:
         try:
             check_exportable(
@@ -91,6 +117,20 @@ def preflight(config: TuneConfig, controller: Controller, params0) -> None:
             load_identified(config.scenario, accept_failed=config.accept_failed_identification)
         except (OSError, ValueError) as exc:
             raise ValueError(f"--scenario {config.scenario}: {exc}") from None
+
+
+def accepted_failure(config: TuneConfig) -> list[str]:
+    """The line that says a run tunes for a failed identification, as
+    --accept-failed-identification asked ([] where it does not)."""
+    if config.scenario is None or not config.accept_failed_identification:
+        return []
+    causes = failure_causes(load_json(config.scenario, lambda data: data))
+    if not causes:
+        return []
+    return [
+        f"--scenario {config.scenario} is a failed identification ({'; '.join(causes)}): "
+        "tuned for all the same, as --accept-failed-identification asks"
+    ]
 
 
 def box_warnings(space: ParamSpace, params0) -> list[str]:

@@ -43,7 +43,13 @@ from tuning.outputs import (
     write_history,
     write_json,
 )
-from tuning.preflight import box_warnings, check_precision, preflight, recorded
+from tuning.preflight import (
+    accepted_failure,
+    box_warnings,
+    check_precision,
+    preflight,
+    recorded,
+)
 from wmrjax import (
     Controller,
     CostConfig,
@@ -66,6 +72,7 @@ from wmrjax.saturation import SATURATIONS, Saturation
 DT_CHECK_TOLERANCE = 0.02  # relative change of an average metric at dt/4 that flags an artefact
 REACH_TOLERANCE = 0.02  # the comparison also times "within 2 % of the other's best"
 WORSE_THAN_START = FALLBACK  # exit status of a run whose tuner ended worse than it started
+STAR_LEGEND = "* a named scenario outside the ranges of wmrjax.SampleRanges()"
 RUN_FILES = (  # what a run writes into its directory (tuning.cli.output_dir's --overwrite)
     "config.json",
     "result.json",
@@ -299,7 +306,7 @@ def _format_worst(report: dict) -> str:
         f"  {'diverged':18s} before: {', '.join(d['before']) or 'none'} -> "
         f"after: {', '.join(d['after']) or 'none'}"
     )
-    return "\n".join(lines)
+    return "\n".join(lines + _star_legend(report["per_scenario"]))
 
 
 def _format_baseline(fl: dict, names: list[str]) -> str:
@@ -321,9 +328,12 @@ def _format_scenarios(report: dict) -> str:
     for name, row in report["per_scenario"].items():
         cells = " ".join(f"{row[m]['before']:10.4g}->{row[m]['after']:<10.4g}" for m in METRICS)
         lines.append(f"  {name:18s} {cells}{'  DIVERGED' if row['diverged']['after'] else ''}")
-    if any(name.endswith("*") for name in report["per_scenario"]):
-        lines.append("  * a named scenario outside the ranges of wmrjax.SampleRanges()")
-    return "\n".join(lines)
+    return "\n".join(lines + _star_legend(report["per_scenario"]))
+
+
+def _star_legend(names) -> list[str]:
+    """The line that explains a * after a scenario name, where one has it."""
+    return [f"  {STAR_LEGEND}"] if any(name.endswith("*") for name in names) else []
 
 
 def _relative_change(fine: float, coarse: float) -> float:
@@ -398,6 +408,7 @@ def tune(
     space = objective.space
     box = space.box() if config.bounds else None
     warnings = [f"WARNING: {line}" for line in (box_warnings(space, params0) if box else [])]
+    warnings += [f"WARNING: {line}" for line in accepted_failure(config)]
     for warning in warnings:
         print(warning, flush=True)
     theta0 = space.to_vector(params0)
@@ -518,6 +529,7 @@ def tune(
             "cost": objective.cost._asdict(),
         },
         "heldout_scenarios": names,
+        "heldout_scenarios_legend": STAR_LEGEND if _star_legend(names) else None,
         "fl_initial_gains": (  # None: the baseline belongs to the robust controller
             None if fl_before is None else {m: mean_of_defined(v) for m, v in fl_before.items()}
         ),

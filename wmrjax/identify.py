@@ -57,6 +57,7 @@ SINGULAR = 1e-10  # eigenvalue of the scaled JᵀJ, relative to its largest, cou
 PREDICTION_HORIZON = 2.0  # s, of the open-loop predictions that the verdict compares
 RESIDUAL_LIMIT = 1.5  # noise levels: a channel whose residual RMS is above it is not explained
 PREDICTION_GAIN = 0.5  # the fit's prediction error must be at most this fraction of the base's
+BOX_TOLERANCE = 1e-3  # of an entry's box width (search coordinates): nearer a bound is on it
 
 
 def _without_slip_sinusoids(scenario: Scenario) -> Scenario:
@@ -440,14 +441,21 @@ def load_identified(path, accept_failed: bool = False) -> tuple[Scenario, dict]:
     causes, unless accept_failed."""
     data = load_json(path, lambda d: d)
     data = data if isinstance(data, dict) else {}
-    judged = data.get("verdict") or {}
-    if judged.get("failed") and not accept_failed:
-        causes = "; ".join(judged.get("causes", ()))
+    causes = failure_causes(data)
+    if causes and not accept_failed:
         raise ValueError(
-            f"{path} is a failed identification ({causes}): identify again (tuning.identify's "
-            "WARNING says what to try), or --accept-failed-identification to use it anyway"
+            f"{path} is a failed identification ({'; '.join(causes)}): identify again "
+            "(tuning.identify's WARNING says what to try), or --accept-failed-identification "
+            "to use it anyway"
         )
     return load_scenario(path), data.get("spread", {})
+
+
+def failure_causes(data) -> list[str]:
+    """The causes of an identified.json's failed verdict (data: its JSON value); [] where
+    it passed, or holds no verdict (a plain scenario file)."""
+    judged = (data.get("verdict") if isinstance(data, dict) else None) or {}
+    return list(judged.get("causes") or ["failed"]) if judged.get("failed") else []
 
 
 def draws_around(scenario: Scenario, spread: dict, key: Array, n: int, widen: float = 1.0):
@@ -532,6 +540,15 @@ def _prediction(
         _position_error(base, segments, plant, substeps),
         _position_error(found, segments, plant, substeps),
     )
+
+
+def _near_bound(theta: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """(size,) bool: entries within `BOX_TOLERANCE` of their box width from a bound (at
+    it, for a box unbounded on one side); the solver's active set names only the
+    bounds it holds exactly."""
+    width = high - low
+    margin = np.where(np.isfinite(width), BOX_TOLERANCE * width, 0.0)
+    return (theta - low <= margin) | (high - theta <= margin)
 
 
 def _space_of(leaves, base: Scenario) -> ScenarioSpace:
@@ -708,7 +725,7 @@ def identify(
         evaluations=int(fit.nfev),
         wall_s=time.perf_counter() - started,
         converged=bool(fit.status > 0),
-        at_bound=_scatter(fit.active_mask != 0, free)[:size],
+        at_bound=_scatter(fit.active_mask != 0, free)[:size] | _near_bound(z[:size], low, high),
         solver=str(fit.message),
     )
 
