@@ -64,11 +64,11 @@ class RolloutSettings(NamedTuple):
 def reference_settings(settings: RolloutSettings) -> RolloutSettings:
     """The settings of the references (the initial gains' `Costs`): dt/4.
 
-    At the tuner's dt the initial gains chatter on some scenarios (`Costs.stiffness`
-    past RK4's limit: 6 of seed 0's 64 training scenarios), which inflates their
-    torque; a tuned rollout that merely stopped chattering then looked better than
-    it is (on that pool, 4 % in RMS torque). Converged references count real changes
-    only, and are the "before" of the report's dt/4 check.
+    At the tuner's dt the initial gains can chatter (`Costs.stiffness` past RK4's
+    limit), which inflates their torque, and a tuned rollout that merely stopped
+    chattering would look better than it is. Converged references count real
+    changes only, and are the "before" of the report's dt/4 check. How often and
+    by how much at the defaults: docs/tuner.md, "What it optimises".
     """
     return settings._replace(dt=settings.dt / 4)
 
@@ -76,18 +76,15 @@ def reference_settings(settings: RolloutSettings) -> RolloutSettings:
 class Weights(NamedTuple):
     """Weights of the normalised terms of one scenario's score, and of the worst scenarios.
 
-    The defaults are the balanced point of a measured trade-off (docs/tuner.md, "What
-    it optimises"): the approach (transient) and the RMS torque pull
-    against each other, so both weigh most; tracking under slip weighs 2.5,
-    the least of 1.5, 1.75, 2 and 2.5 that cleared its 10 % target on each of
-    five seeds (1.5 missed it on one, 2 lost the whole-run error on another);
-    the settled error and the peak torque then improve with them. `no_worse`
-    makes "no metric worse than the initial gains" a soft constraint: at 30,
-    each 1 % by which a metric's batch mean falls short of 1 % better than the
-    start costs 0.3 more, as much as 12 % of tracking under slip is worth.
-    `stiffness` keeps the gains integrable at the rollout's step (and a digital
-    controller at that period stable): at 0.3, a scenario at RK4's limit costs 0.3.
-    Under a torque limit `tuning.optimize` weighs it 1 (`STIFFNESS_UNDER_LIMIT`).
+    The approach (transient) and the RMS torque pull against each other, so both
+    weigh most. `no_worse` makes "no metric worse than the initial gains" a soft
+    constraint: at 30, each 1 % by which a metric's batch mean falls short of 1 %
+    better than the start costs 0.3 more, as much as 12 % of tracking under slip
+    (at 2.5) is worth. `stiffness` keeps the gains integrable at the rollout's step
+    (and a digital controller at that period stable): at 0.3, a scenario at RK4's
+    limit costs 0.3. Under a torque limit `tuning.optimize` weighs it 1
+    (`STIFFNESS_UNDER_LIMIT`). Why these defaults, with the runs that chose them:
+    docs/tuner.md, "What it optimises".
 
     Fields:
         transient: ∫‖e‖²dt before `CostConfig.error_start` (the approach to the target).
@@ -120,8 +117,8 @@ class Weights(NamedTuple):
     stiffness: float = 0.3
 
 
-# the stiffness weight of runs under a torque limit: at 0.3, two of three seeds at
-# 20 N·m chattered at 1 ms on held-out scenarios (RMS torque +9 and +22 % against dt/4)
+# the stiffness weight of runs under a torque limit, where 0.3 let tuned gains chatter
+# at 1 ms: docs/model.md, "Under torque limits"
 STIFFNESS_UNDER_LIMIT = 1.0
 
 

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import jax
 
-MIN_COMPILE_SECONDS = 0.0  # store every program: most of the tuner's ~140 compile in < 0.5 s each
+# store every program, the quick ones too: docs/performance.md, "Compile times, and the main job"
+MIN_COMPILE_SECONDS = 0.0
 
 
 def default_cache_dir() -> Path:

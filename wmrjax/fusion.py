@@ -2,13 +2,13 @@
 
 XLA's CPU fusion pass copies an intermediate into every fused kernel that uses
 it, so a value needed by many outputs (ζ, e, v_c, v̇_c, s, τ of a control law)
-is recomputed many times, stage after stage: on this project's closed loop the
-fused kernels did about ten times the arithmetic of the model (see
-docs/performance.md). An operand of a conditional is a fusion
-boundary: it is computed once and read from memory by every user. `materialize`
-passes values through such a conditional. Its predicate, `anchor == anchor`,
-is true unless `anchor` is NaN, where the other branch returns NaN: the result
-equals the input in every case that is not NaN already.
+is recomputed many times, stage after stage (what that cost this project's
+closed loop: docs/performance.md, its bullet on `materialize`). An operand of
+a conditional is a fusion boundary: it is computed once and read from memory by
+every user. `materialize` passes values through such a conditional. Its
+predicate, `anchor == anchor`, is true unless `anchor` is NaN, where the other
+branch returns NaN: the result equals the input in every case that is not NaN
+already.
 
 Only the CPU backend gets the conditional (on GPU a conditional waits for the
 host); elsewhere `materialize` is the identity. Works under jit, vmap (with an

@@ -40,10 +40,10 @@ class Gains(NamedTuple):
     def paper(cls) -> "Gains":
         """Λ = K = diag(2, 2) from Section 4; H, Ψ, ς, κ are this project's choice.
 
-        The paper gives no H, Ψ, ς, κ. With H = Ψ = 5, ς = 0.05 m, κ = 2 rad/s the
-        robust controller on `paper_scenario()` keeps ‖e‖ ≈ 0.05 m after 10 s, and
-        1 ms RK4 is converged (ς = 0.1 m leaves 0.094 m, too close to 0.1 m; κ = 1
-        makes Ŷ/κ stiff enough for RK4 at 1 ms to inflate ∫‖τ‖²dt threefold).
+        The paper gives no H, Ψ, ς, κ. H = Ψ = 5, ς = 0.05 m, κ = 2 rad/s are chosen
+        on `paper_scenario()` for the settled error and for an inner loop that 1 ms
+        RK4 integrates (the runs behind them: docs/model.md, "Modelling choices in
+        brief").
         """
         return cls.create(lam=(2.0, 2.0), k=(2.0, 2.0), h=5.0, psi=5.0, varsigma=0.05, kappa=2.0)
 

@@ -28,10 +28,9 @@ def rk4(f: VectorField, dt: float) -> Callable[..., tuple[Any, Any]]:
     dtypes (the stages are a scan, whose carry keeps them).
 
     The four stages are one `lax.scan` over the stage: the compiled program holds
-    f once instead of four times, which compiles about 2.5× faster (forward) and
-    3× faster (forward-mode gradient) for a few percent of run time
-    (docs/performance.md); the arithmetic and its order are those of the four
-    stages written out.
+    f once instead of four times, so it compiles faster for a little run time
+    (docs/performance.md, "Compile times, and the main job"); the arithmetic and
+    its order are those of the four stages written out.
     """
 
     def axpy(a, x, y):

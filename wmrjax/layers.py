@@ -16,7 +16,8 @@ loss gradient) without NaN, including at x = 0.
 The "paper" variant is the printed piecewise law: x / max(‖x‖, w), and the rate
 exactly ‖x‖ outside the layer, 0 inside. Its gradients are finite (one-sided at
 the switch) but miss the jumps, and the inside gain Ŷ/κ is stiff: use a step
-that is converged for it (paper-notes: dt ≤ 0.5 ms on the paper scenario).
+that is converged for it (the step the paper scenario needs: docs/model.md,
+"Modelling choices in brief").
 """
 
 from collections.abc import Callable

@@ -1,7 +1,7 @@
 """The paper's robust controller: (15) + (29) outside, (19) + (36) inside (`Robust`).
 
-Adaptation under torque limits (`ADAPTATIONS`; measured in docs/model.md, "Torque
-limits"). The paper's laws integrate ‖e‖ and ‖s‖ whatever the motors can do, so
+Adaptation under torque limits (`ADAPTATIONS`; measured in docs/model.md, "Under
+torque limits"). The paper's laws integrate ‖e‖ and ‖s‖ whatever the motors can do, so
 on a saturated robot Γ̂ and Ŷ wind up. "conditional" makes the controller respect
 its own model of its motors (`model.torque_limit`, ±L per wheel) in two ways:
 
