@@ -86,7 +86,7 @@ class Weights(NamedTuple):
     (`STIFFNESS_UNDER_LIMIT`). Why these defaults, with the runs that chose them:
     docs/tuner.md, "What it optimises".
 
-    Fields:
+    Attributes:
         transient: ∫‖e‖²dt before `CostConfig.error_start` (the approach to the target).
         tracking: ∫‖e‖²dt from error_start on (tracking under slip).
         settled: max ‖e‖ from `CostConfig.settle` on.
@@ -126,7 +126,7 @@ class Floors(NamedTuple):
     """Smallest denominators of the normalised terms: a metric near 0 at the initial
     gains (no slip: no tracking error) is compared with this instead of noise.
 
-    Fields:
+    Attributes:
         error: m²·s, for both ∫‖e‖²dt terms.
         settled: m.
         torque: N·m.
@@ -140,7 +140,7 @@ class Floors(NamedTuple):
 class Terms(NamedTuple):
     """Per-scenario normalised terms: 1 where the metric equals its reference (see `Weights`).
 
-    Fields:
+    Attributes:
         transient: transient_error / its reference.
         tracking: error / its reference.
         settled: max_error_settled / its reference.

@@ -25,7 +25,7 @@ from wmrjax.space import ParamSpace
 class AdaptiveGains(NamedTuple):
     """The robust controller's state: its online gains.
 
-    Fields:
+    Attributes:
         gamma_hat: () Γ̂, m/s: kinematic robust gain (bound on the slip term χ).
         y_hat: () Ŷ, N·m: dynamic robust gain (bound on the lumped uncertainty d).
     """
@@ -43,7 +43,7 @@ class AdaptiveGains(NamedTuple):
 class ControlOutput(NamedTuple):
     """One evaluation of a controller.
 
-    Fields:
+    Attributes:
         torque: (2,) N·m, (τ_R, τ_L), the command (saturated by the plant's motors).
         state_rate: d/dt of the controller's state, the same pytree as the state.
         error: (2,) m, the tracking error the controller reports: e = ζ - (C, 0)

@@ -20,7 +20,7 @@ class CostConfig(NamedTuple):
     the same as a second at the limit, and the loss has a gradient both before
     divergence (the barrier) and after it (t_diverged is placed between steps).
 
-    Fields:
+    Attributes:
         effort_weight: 1/(N·m)², weight of ∫‖τ‖²dt ((N·m)²·s) against ∫‖e‖²dt (m²·s).
         error_start: s, ∫‖e‖²dt counts from this time (skip the initial transient).
         divergence_penalty: m², loss per second of horizon lost to divergence,
@@ -52,7 +52,7 @@ class Costs(NamedTuple):
     start of every healthy step), as `trajectory_metrics` takes them; their
     gradients flow through the sample where the maximum is reached.
 
-    Fields:
+    Attributes:
         error: m²·s, ∫‖e‖²dt from CostConfig.error_start to t_end.
         transient_error: m²·s, ∫‖e‖²dt from 0 to min(error_start, t_end);
             error + transient_error is ∫‖e‖²dt over the whole window.
@@ -106,7 +106,7 @@ def barrier_rate(zeta1_margin: Array, cost: CostConfig) -> Array:
 class Totals(NamedTuple):
     """What a rollout accumulates for its `Costs` (fields as there, except as noted).
 
-    Fields:
+    Attributes:
         error: m²·s.
         transient_error: m²·s.
         torque: (N·m)²·s.

@@ -26,7 +26,7 @@ class FeedbackLinearization(PaperController):
     Its parameters are `wmrjax.Gains`, of which it uses Λ and K (K in 1/s here),
     so that it runs with the robust controller's gains, as the paper compares them.
 
-    Fields:
+    Attributes:
         kinematic_law: where the outer law takes h (`PaperController`).
     """
 

@@ -20,7 +20,7 @@ class Gains(NamedTuple):
     every field is an array. Units are those of the robust controller; FL's k
     is then in 1/s.
 
-    Fields:
+    Attributes:
         lam: (2,) Λ diagonal, 1/s: outer-loop error decay rates.
         k: (2,) K diagonal, N·m·s/rad: inner-loop damping of s = v - v_c.
         h: () H, 1/s: adaptation rate of the kinematic robust gain Γ̂ (m/s).

@@ -33,7 +33,7 @@ SLOWEST_STEP = 1.0  # s: a median step between samples this long or longer is ta
 class RobotLog(NamedTuple):
     """A logged run of the robot, N ≥ 2 samples (NumPy float64 arrays).
 
-    Fields:
+    Attributes:
         t: (N,) s, strictly increasing.
         pose: (N, 3) (x_M m, y_M m, θ rad), the axle midpoint M and the heading,
             θ unwrapped (continuous, as np.unwrap leaves it).
@@ -420,7 +420,7 @@ class LogNoise(NamedTuple):
     """The measurement noise `log_from_trajectory` adds (Gaussian, independent per
     sample and component; 0 turns a term off).
 
-    Fields:
+    Attributes:
         pose_m: m, the standard deviation of the error on x_M and on y_M.
         heading_rad: rad, the standard deviation of the error on θ.
         wheel_speed_rel: the standard deviation n of a relative error on each wheel

@@ -20,7 +20,7 @@ from wmrjax.rollout import Trajectory
 class Metrics(NamedTuple):
     """Measures of one `Trajectory` (a leading batch axis on each for a batch).
 
-    Fields:
+    Attributes:
         t_end: s, the end of the window: t_final, or t_diverged if it diverged.
         rms_error: m, RMS of ‖e‖ over the samples with error_start ≤ t ≤ t_end
             (NaN when that window is empty), as `Costs.rms_error` over the same

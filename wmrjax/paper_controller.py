@@ -13,7 +13,7 @@ from wmrjax.validation import check_gains, check_option
 class PaperController(Controller):
     """Base of `Robust` and `FeedbackLinearization`; its parameters are `wmrjax.Gains`.
 
-    Fields:
+    Attributes:
         kinematic_law: where the outer law takes h, "paper" (h(ζ) of (15), singular
             on the axle line) or "point" (h(ζ_d), never singular): `wmrjax.kinematic_law`.
     """

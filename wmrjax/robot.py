@@ -14,7 +14,7 @@ class RobotParams(NamedTuple):
 
     Every field is a scalar (or a batch of scalars after stacking scenarios).
 
-    Fields:
+    Attributes:
         m_g: platform mass, kg.
         i_g: platform yaw inertia about G, kg·m².
         a: distance M→G along the body x axis, m.

@@ -65,7 +65,7 @@ class Robust(PaperController):
     τ = -K s + M̂ v̇_c + B̂(v) v_c - Ŷ s/sqrt(‖s‖² + κ²), with adaptive Γ̂, Ŷ:
     dΓ̂/dt = H‖e‖ and dŶ/dt = Ψ‖s‖ outside the layers, frozen inside them.
 
-    Fields:
+    Attributes:
         layers: the boundary-layer variant (`wmrjax.layers.LAYERS`): "smooth" (the
             formula above) or "paper" (s/‖s‖ outside, s/κ inside; likewise for e, ς).
         adaptation: "paper" (the laws above), "conditional" (the torque scaled

@@ -66,7 +66,7 @@ class Trajectory(NamedTuple):
 
     After divergence every sample repeats the last healthy one.
 
-    Fields:
+    Attributes:
         t: (N,) s.
         pose: (N, 3) (x_M m, y_M m, θ rad), the axle midpoint M and the heading.
         point: (N, 2) m, the tracked point P = M + c·(cos θ, sin θ), with the
@@ -110,7 +110,7 @@ class Trajectory(NamedTuple):
 class LoopState(NamedTuple):
     """State of the closed-loop ODE that the rollout integrates.
 
-    Fields:
+    Attributes:
         pose: (3,) (x_M m, y_M m, θ rad).
         wheel_speed: (2,) rad/s.
         control_state: the controller's state (`Controller.init_state`).
@@ -151,7 +151,7 @@ def _where(cond, a, b):
 class Evaluation(NamedTuple):
     """What the closed loop computes at one instant besides the rates.
 
-    Fields:
+    Attributes:
         control: `ControlOutput`, with the commanded torque.
         applied_torque: (2,) N·m, the command saturated to the true robot's limit.
     """

@@ -32,7 +32,7 @@ class SlipProfile(NamedTuple):
     acceleration is continuous) and held at the last value after; not windowed.
     The largest slip rate between knots i and i + 1 is 1.5·|Δ value|/knot_step.
 
-    Fields:
+    Attributes:
         bias: (3,) m/s.
         amp: (3,) m/s.
         freq: (3,) rad/s.
@@ -58,7 +58,7 @@ class SlipProfile(NamedTuple):
 class Sinusoid(NamedTuple):
     """bias + amp·sin(freq·t + phase), per channel: the disturbance τ_d.
 
-    Fields:
+    Attributes:
         bias: (2,) N·m.
         amp: (2,) N·m.
         freq: (2,) rad/s.
@@ -79,7 +79,7 @@ class Target(NamedTuple):
     p0 at the robot's own position) makes h of (14) singular: with the paper's
     kinematic law such a rollout is flagged `Reason.SINGULAR` at t = 0.
 
-    Fields:
+    Attributes:
         p0: (2,) m, position at t = 0 (world frame).
         vel: (2,) m/s, constant drift.
         amp: (2,) m, oscillation amplitude per axis.
@@ -99,7 +99,7 @@ class Scenario(NamedTuple):
 
     A batch is the same pytree with a leading axis on every leaf.
 
-    Fields:
+    Attributes:
         slip: `SlipProfile`, the wheel slips.
         disturbance: `Sinusoid`, τ_d in N·m.
         target: `Target`.
@@ -269,7 +269,7 @@ class SampleRanges(NamedTuple):
     that stop (about half of them inside a 20 s horizon), curved targets, a
     controller model 50 % light to 20 % heavy, and initial headings.
 
-    Fields:
+    Attributes:
         long_amp: γ̇_R, γ̇_L amplitude, m/s [2, 1.5].
         long_freq: γ̇_R, γ̇_L frequency, rad/s [1, 0.5].
         lateral: η̇ bias, m/s [0.5].

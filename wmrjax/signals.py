@@ -21,7 +21,7 @@ from wmrjax.scenario import Scenario, sinusoid_with_phase, slip_with_phase, targ
 class TargetState(NamedTuple):
     """The target D at one instant: all that the controllers know of the future.
 
-    Fields:
+    Attributes:
         pos: (2,) m, p_D.
         vel: (2,) m/s, ṗ_D.
         acc: (2,) m/s², p̈_D.
@@ -35,7 +35,7 @@ class TargetState(NamedTuple):
 class Signals(NamedTuple):
     """Every time-only input of the closed loop at one instant.
 
-    Fields:
+    Attributes:
         t: () s.
         slip_vel: (3,) m/s, (γ̇_R, γ̇_L, η̇).
         slip_acc: (3,) m/s², their time derivatives.
@@ -60,7 +60,7 @@ class Phase(NamedTuple):
 class Phases(NamedTuple):
     """`Phase` of each sinusoid's argument ω·t + φ at one instant.
 
-    Fields:
+    Attributes:
         slip: (3,) each, of `SlipProfile`'s freq·t + phase.
         disturbance: (2,) each, of `Sinusoid`'s.
         target: (2,) each, of `Target`'s.

@@ -29,7 +29,7 @@ import wmrjax as w
 class PIDGains(NamedTuple):
     """The parameters of `PIDFeedforward`.
 
-    Fields:
+    Attributes:
         kp: (2,) 1/s, proportional gains on e (forward, lateral).
         ki: (2,) 1/s², integral gains on e.
         kd: () N·m·s/rad, wheel-speed damping.
