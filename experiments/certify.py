@@ -36,7 +36,6 @@ import time
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from experiments.common import (
@@ -47,6 +46,7 @@ from experiments.common import (
     start_jax,
 )
 from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
+from wmrjax._numerics import finite_or_none, worst_index
 from wmrjax.compile_cache import add_compile_cache_flag
 
 KINDS = ("diverged", "max_error", "peak_torque")  # the ways a scenario violates a `Spec`
@@ -132,50 +132,28 @@ def violations(costs, spec: Spec) -> dict[str, np.ndarray]:
     }
 
 
-def _chunks(scenarios, size: int):
-    """(batch of `size`, count): consecutive slices, the last padded with copies of its last
-    scenario, so every batch has one shape (one compilation)."""
-    n = jax.tree.leaves(scenarios)[0].shape[0]
-    for start in range(0, n, size):
-        count = min(size, n - start)
-
-        def padded(x, start=start, count=count):
-            part = x[start : start + count]
-            return jnp.concatenate([part, jnp.repeat(part[-1:], size - count, 0)])
-
-        yield jax.tree.map(padded, scenarios), count
-
-
 def batch_costs(controller, params, scenarios, *, chunk: int, quiet: bool = True, **options):
     """`wmrjax.rollout_batch` in batches of at most `chunk` scenarios (bounding memory):
     (`Costs` of NumPy arrays, compile time s, run time s).
 
-    options: those of `rollout_batch`. The batches are of equal size (the last padded),
-    so one program is compiled (timed apart from the runs). quiet: no progress display
-    (`tuning.cli.progress`, rollouts done per batch).
+    options: those of `rollout_batch`. The batches are of equal size, the last padded
+    (`wmrjax.devices.map_chunks`), so one program is compiled (timed apart from the
+    runs). quiet: no progress display (`tuning.cli.progress`, rollouts done per batch).
     """
     from wmrjax import rollout_batch
+    from wmrjax.devices import chunk_size, map_chunks
 
     if chunk < 1:
         raise ValueError(f"chunk must be >= 1 scenario, got {chunk}")
     n = jax.tree.leaves(scenarios)[0].shape[0]
-    size = -(-n // -(-n // chunk))  # as few batches as chunk allows, as equal as possible
-    batches = list(_chunks(scenarios, size))
+    size = chunk_size(n, chunk)  # map_chunks's: every batch this size
     start = time.perf_counter()
     run = jax.jit(lambda p, batch: rollout_batch(controller, p, batch, **options))
-    run = run.lower(params, batches[0][0]).compile()
+    run = run.lower(params, jax.tree.map(lambda x: x[:size], scenarios)).compile()
     compile_s, start = time.perf_counter() - start, time.perf_counter()
-    parts = []
     with progress(n, "rollouts", quiet=quiet, unit="rollout") as bar:
-        for batch, count in batches:
-            parts.append(jax.tree.map(lambda x, c=count: np.asarray(x)[:c], run(params, batch)))
-            bar.update(count)
-    run_s = time.perf_counter() - start
-    return jax.tree.map(lambda *xs: np.concatenate(xs), *parts), compile_s, run_s
-
-
-def _defined(x) -> float | None:
-    return float(x) if np.isfinite(x) else None
+        costs = map_chunks(lambda batch: run(params, batch), scenarios, chunk, done=bar.update)
+    return costs, compile_s, time.perf_counter() - start
 
 
 def _scenario_summary(scenarios, i: int) -> dict:
@@ -194,11 +172,10 @@ def _scenario_summary(scenarios, i: int) -> dict:
 
 
 def _worst(values: np.ndarray) -> dict:
-    """The largest defined value and its scenario (None, None when none is defined)."""
-    if not np.isfinite(values).any():
-        return {"value": None, "index": None}
-    index = int(np.argmax(np.where(np.isfinite(values), values, -np.inf)))
-    return {"value": float(values[index]), "index": index}
+    """The largest value and its scenario (`wmrjax._numerics.worst_index`: NaN skipped,
+    +inf the largest); None, None when every value is NaN."""
+    index = worst_index(values)
+    return {"value": None if index is None else float(values[index]), "index": index}
 
 
 def certify(
@@ -252,8 +229,8 @@ def certify(
             "index": int(i),
             "kinds": [kind for kind in KINDS if kinds[kind][i]],
             "reason": Reason(int(costs.reason[i])).name,
-            "t_diverged_s": _defined(costs.t_diverged[i]),
-            "max_error_m": _defined(costs.max_error_settled[i]),
+            "t_diverged_s": finite_or_none(costs.t_diverged[i]),
+            "max_error_m": finite_or_none(costs.max_error_settled[i]),
             "peak_torque_Nm": float(costs.peak_torque[i]),
             **_scenario_summary(drawn, int(i)),
         }
@@ -267,7 +244,7 @@ def certify(
         "worst": {
             "max_error_m": _worst(costs.max_error_settled),
             "peak_torque_Nm": _worst(costs.peak_torque),
-            "first_divergence_s": _defined(np.min(costs.t_diverged)),
+            "first_divergence_s": finite_or_none(np.min(costs.t_diverged)),
         },
         "p_violation_bound": bound,
         "confidence": 1 - beta,

@@ -1,9 +1,11 @@
 """Where each controller breaks: vmapped sweeps of the paper scenario over two-parameter grids.
 
-    python -m experiments.sweep [--quick] [--gains FILE] [--out DIR] [--size 12] [--quiet]
+    python -m experiments.sweep [--quick] [--gains FILE] [--out DIR] [--size 12]
+                                [--chunk N] [--quiet]
 
 Three grids, each evaluated for the robust controller and FL as one vmapped
-computation through `wmrjax.tracking_cost_batch` (split over the devices):
+computation through `wmrjax.tracking_cost_batch` (split over the devices; with
+--chunk, at most N cells at a time, in batches of one size, `map_chunks`):
 
 * slip: amplitude scale (× the paper's slips) × slip onset time;
 * lateral: lateral slip η̇ (m/s) × disturbance scale (× the paper's τ_d);
@@ -107,22 +109,34 @@ CONTROLLERS = ("robust", "fl")
 WRITES = ("sweep.json", *(f"sweep_{grid.name}.png" for grid in GRIDS))
 
 
-def evaluate_grid(grid: Grid, gains, controller: str, size: int, dt: float, t_final, cost):
-    """Costs of every cell (size × size, y along axis 0) and the wall time in s."""
+def evaluate_grid(
+    grid: Grid, gains, controller: str, size: int, dt: float, t_final, cost, chunk=None, done=None
+):
+    """Costs of every cell (size × size, y along axis 0) and the wall time in s.
+
+    chunk: cells per batch, at most (`wmrjax.devices.map_chunks`, the last batch padded;
+    None: the whole grid in one); done: called with the cells of each batch done.
+    """
     import wmrjax as w
+    from wmrjax.devices import map_chunks
 
     xs = jnp.linspace(*grid.x_range, size)
     ys = jnp.linspace(*grid.y_range, size)
     yy, xx = jnp.meshgrid(ys, xs, indexing="ij")
     batch = jax.vmap(grid.scenario)(xx.ravel(), yy.ravel())
+    options = dict(controller=controller, dt=dt, t_final=t_final)
     start = time.perf_counter()
-    costs = w.tracking_cost_batch(gains, batch, cost, controller=controller, dt=dt, t_final=t_final)
-    costs = jax.block_until_ready(costs)
+    costs = map_chunks(
+        lambda cells: w.tracking_cost_batch(gains, cells, cost, **options),
+        batch,
+        chunk or size**2,
+        done=done,
+    )
     elapsed = time.perf_counter() - start
     return (
         np.asarray(xs),
         np.asarray(ys),
-        jax.tree.map(lambda v: np.asarray(v).reshape(size, size), costs),
+        jax.tree.map(lambda v: v.reshape(size, size), costs),
         elapsed,
     )
 
@@ -183,6 +197,12 @@ def main(argv=None) -> dict:
         "--quick", action="store_true", help="3 × 3 cells over 4 s: a smoke test (for the tests)"
     )
     parser.add_argument(
+        "--chunk",
+        type=int,
+        default=None,
+        help="cells per batch, at most, to bound memory (default: a whole grid in one)",
+    )
+    parser.add_argument(
         "--grids",
         nargs="+",
         choices=[g.name for g in GRIDS],
@@ -204,6 +224,8 @@ def main(argv=None) -> dict:
         args.size, args.t_final = 3, 4.0
     if args.size < 2:
         parser.error(f"--size must be >= 2, got {args.size}")
+    if args.chunk is not None and args.chunk < 1:
+        parser.error(f"--chunk must be >= 1, got {args.chunk}")
     if not (args.dt > 0 and 0 <= args.error_start < args.t_final):
         parser.error("--dt must be > 0 and 0 <= --error-start < --t-final")
     start_jax(args.compile_cache)
@@ -222,9 +244,16 @@ def main(argv=None) -> dict:
             by_controller, entry = {}, {"x": grid.x_label, "y": grid.y_label}
             for controller in CONTROLLERS:
                 xs, ys, costs, seconds = evaluate_grid(
-                    grid, gains, controller, args.size, args.dt, args.t_final, cost
+                    grid,
+                    gains,
+                    controller,
+                    args.size,
+                    args.dt,
+                    args.t_final,
+                    cost,
+                    chunk=args.chunk,
+                    done=bar.update,
                 )
-                bar.update(args.size**2)
                 by_controller[controller] = costs
                 entry[controller] = {
                     "error_m2s": costs.error.tolist(),

@@ -37,10 +37,11 @@ from experiments.common import (
     start_jax,
 )
 from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
+from wmrjax._numerics import finite_or_none, worst_index
 from wmrjax.compile_cache import add_compile_cache_flag
 
 METHODS = ("gradient", "random", "cmaes")
-RANDOM_CHUNK = 256  # random search evaluates this many points per call
+RANDOM_CHUNK = 256  # random search evaluates at most this many points per call
 # what --quick changes: the defaults of these flags (a flag given on the command line wins)
 QUICK = {"seeds": 2, "budget": 64, "t_final": 4.0, "dt": 5e-3, "settle": 3.0, "error_start": 1.0}
 WRITES = ("worst_case.json", "worst_theta.json", "worst_case.png")
@@ -140,7 +141,7 @@ def summarise(results: list, threshold: float, budget: int) -> dict:
             "per_seed": values,
             "reached": len(hit),
             "mean": float(np.mean(hit)) if hit else None,
-            "median": median if math.isfinite(median) else None,
+            "median": finite_or_none(median),
         }
 
     worst = [float(r.values[r.worst()]) for r in results]
@@ -196,6 +197,7 @@ def main(argv=None) -> dict:
 
     from tuning.outputs import write_json
     from wmrjax import CostConfig, SaveAt, rollout
+    from wmrjax.devices import chunk_size
     from wmrjax.scenario_space import SPACES
     from wmrjax.worst_case import (
         Attack,
@@ -228,7 +230,7 @@ def main(argv=None) -> dict:
         key = jax.random.PRNGKey(0)
         ratio = gradient_cost_ratio(evaluate, step, optimizer, space, key, args.restarts)
         line += f"; a value-and-gradient costs {ratio:.2f} rollouts (measured)"
-    sizes = {"random": min(RANDOM_CHUNK, args.budget), "cmaes": args.popsize}
+    sizes = {"random": chunk_size(args.budget, RANDOM_CHUNK), "cmaes": args.popsize}
     for n in {sizes[m] for m in methods if m in sizes}:  # compiled before any search is timed
         jax.block_until_ready(evaluate(space.sample(jax.random.PRNGKey(0), n)))
     print(line, flush=True)
@@ -254,10 +256,11 @@ def main(argv=None) -> dict:
                     f"divergence {_count(result.rollouts_to(math.inf))}  ({result.wall_s:.1f} s)"
                 )
     summary = {m: summarise(r, threshold, args.budget) for m, r in runs.items()}
-    worst_method = max(runs, key=lambda m: max(r.values[r.worst()] for r in runs[m]))
-    worst_run = max(runs[worst_method], key=lambda r: r.values[r.worst()])
+    searched = [(m, r) for m, results in runs.items() for r in results]  # method, seed order
+    i = worst_index([r.values[r.worst()] for _, r in searched])  # the first of the worst
+    worst_method, worst_run = searched[0 if i is None else i]
     worst_theta = worst_run.thetas[worst_run.worst()]
-    space.params.save(space.params.to_params(worst_theta), out / "worst_theta.json")
+    space.save(space.to_params(worst_theta), out / "worst_theta.json")
     result = {
         "objective": args.objective,
         "space": args.space,

@@ -115,3 +115,24 @@ def test_bad_flags_are_usage_errors(flags, tmp_path):
     with pytest.raises(SystemExit) as exit_info:
         certify.main([*flags, "--out", str(tmp_path), "--no-compile-cache"])
     assert exit_info.value.code == 2
+
+
+def test_the_worst_skips_nan_and_counts_inf():
+    assert certify._worst(np.array([0.2, np.nan, 0.5, 0.5])) == {"value": 0.5, "index": 2}
+    assert certify._worst(np.array([np.nan, np.inf, 3.0])) == {"value": np.inf, "index": 1}
+    assert certify._worst(np.full(3, np.nan)) == {"value": None, "index": None}
+
+
+def test_batch_costs_pad_the_last_batch_and_compile_once(scenarios, costs, monkeypatch):
+    rollout_batch, traced = w.rollout_batch, []
+
+    def counted(controller, params, batch, **options):  # runs once per compilation
+        traced.append(jax.tree.leaves(batch)[0].shape[0])
+        return rollout_batch(controller, params, batch, **options)
+
+    monkeypatch.setattr(w, "rollout_batch", counted)
+    three = jax.tree.map(lambda x: x[:3], scenarios)
+    padded, _, _ = certify.batch_costs(w.Robust(), w.Gains.paper(), three, chunk=2, **SETTINGS)
+    assert traced == [2]  # batches of 2: scenarios 0, 1 and 2 with a copy of 2
+    for name in ("max_error_settled", "peak_torque", "diverged"):  # the same program as costs'
+        np.testing.assert_allclose(getattr(padded, name), getattr(costs, name)[:3], rtol=1e-12)

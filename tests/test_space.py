@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 import wmrjax as w
+from wmrjax.identify import draws_around
+from wmrjax.space import DOMAINS
 
 
 class Mixed(NamedTuple):
@@ -92,3 +94,35 @@ def test_bad_parameters_and_domains_are_named(tmp_path):
     path.write_text('{"gain": [1.0, 2.0]}')
     with pytest.raises(ValueError, match="missing"):
         space.load(path)
+
+
+def test_each_domain_perturbs_by_its_own_rule_and_is_named_in_files():
+    x, stderr, noise = jnp.array([2.0, 0.5]), jnp.array([0.1, 0.2]), jnp.array([1.5, -2.0])
+    positive = w.Positive().perturbed(x, stderr, noise)
+    np.testing.assert_array_equal(positive, x * jnp.exp(stderr / x * noise))  # log-normal
+    np.testing.assert_array_equal(w.Real().perturbed(x, stderr, noise), x + stderr * noise)
+    assert {name: type(d) for name, d in DOMAINS.items()} == {
+        "Positive": w.Positive,
+        "Real": w.Real,
+    }
+
+    class Bounded(w.Positive):  # a subclass keeps its base's kind, and so its rule
+        pass
+
+    assert Bounded(1.0, 2.0).kind == "Positive"
+
+
+def test_draws_around_follows_the_domain_of_each_spread_entry():
+    scenario = w.paper_scenario()
+    spread = {
+        "robot.m_g": {"kind": "Positive", "stderr": 0.5},
+        "slip.bias": {"kind": "Real", "stderr": [0.1, None, 0.2]},  # None: not spread
+    }
+    draws = draws_around(scenario, spread, jax.random.PRNGKey(0), 64)
+    assert np.all(draws.robot.m_g > 0) and np.std(draws.robot.m_g) > 0
+    np.testing.assert_array_equal(draws.slip.bias[:, 1], scenario.slip.bias[1])
+    assert np.any(draws.slip.bias[:, 0] < scenario.slip.bias[0])  # Real: either side
+    with pytest.raises(ValueError, match=r"spread.robot.m_g.kind must be one of \['Positive'"):
+        draws_around(
+            scenario, {"robot.m_g": {"kind": "LogNormal", "stderr": 0.5}}, jax.random.PRNGKey(0), 2
+        )

@@ -8,18 +8,20 @@ import numpy as np
 import optax
 import pytest
 
-from wmrjax import CostConfig, Gains, Robust, paper_scenario, rollout, with_knots
+from wmrjax import CostConfig, Gains, ParamSpace, Robust, paper_scenario, rollout, with_knots
 from wmrjax.scenario import slip_at
 from wmrjax.scenario_space import SLIP_BOX, SPACES, ScenarioSpace, knot_box, paper_box
 from wmrjax.space import Real
 from wmrjax.validation import check_scenario
 from wmrjax.worst_case import (
     Attack,
+    SearchResult,
     ascent_step,
     attack_scores,
     cmaes_search,
     evaluator,
     gradient_search,
+    projected_ascent,
     random_search,
 )
 
@@ -174,3 +176,58 @@ def test_the_quick_falsification_writes_its_outputs(tmp_path):
     assert (tmp_path / "worst_case.png").stat().st_size > 10_000
     worst = paper_box().params.load(tmp_path / "worst_theta.json")
     assert set(worst) == {"slip.amp", "slip.bias", "slip.freq", "slip.phase"}
+
+
+def test_a_scenario_space_is_a_param_space_over_its_free_leaves(tmp_path):
+    space = paper_box()
+    assert isinstance(space, ParamSpace) and space.params is space  # space.params: older code
+    assert space.leaf_names == ("slip.amp", "slip.bias", "slip.freq", "slip.phase")
+    theta = space.sample(jax.random.PRNGKey(2), 1)[0]
+    space.save(space.to_params(theta), tmp_path / "theta.json")
+    np.testing.assert_allclose(space.to_vector(space.load(tmp_path / "theta.json")), theta)
+    assert space.columns(theta) == space.params.columns(theta)
+    thetas = space.sample(jax.random.PRNGKey(2), 3) * 10.0  # (3, size): rows clipped alike
+    low, high = space.box()
+    np.testing.assert_array_equal(space.project(thetas), np.clip(thetas, low, high))
+
+
+def test_random_search_pads_its_last_chunk_and_compiles_once():
+    space = paper_box()
+
+    @jax.jit
+    def evaluate(thetas):  # no rollout: a value per point
+        return jnp.sum(thetas**2, axis=1), thetas[:, 0] > 0
+
+    result = random_search(evaluate, space, jax.random.PRNGKey(5), budget=10, chunk=4)
+    assert evaluate._cache_size() == 1  # chunks of 4, 4 and 2 padded to 4
+    value, diverged = evaluate(jnp.asarray(result.thetas))
+    np.testing.assert_array_equal(result.values, value)
+    np.testing.assert_array_equal(result.diverged, diverged)
+    assert result.rollouts.tolist() == list(range(1, 11))
+
+
+def test_projected_ascent_climbs_into_the_box_and_ignores_non_finite_gradients():
+    def score(theta):  # its top at 3, outside the box [0, 2]; sqrt's gradient at 0 is inf
+        return jnp.sum(-((theta - 3.0) ** 2)) + jnp.sqrt(theta[0]), theta
+
+    step = projected_ascent(score, optax.sgd(0.1), lambda t: jnp.clip(t, 0.0, 2.0))
+    theta = jnp.array([0.0, 1.0])
+    state = optax.sgd(0.1).init(theta)
+    moved, state, aux = step(theta, state)
+    np.testing.assert_array_equal(aux, theta)  # aux at the theta before the step
+    assert float(moved[0]) == 0.0  # an infinite gradient moves nothing
+    np.testing.assert_allclose(moved[1], 1.0 + 0.1 * 2 * 2.0, rtol=1e-15)
+    for _ in range(20):
+        moved, state, _ = step(moved, state)
+    assert float(moved[1]) == 2.0  # held at the box's edge
+
+
+def test_the_worst_point_is_a_divergence_else_the_largest_value_nan_skipped():
+    def result(values, diverged):
+        n = len(values)
+        values = np.array(values, dtype=float)
+        return SearchResult(values, np.array(diverged), np.arange(1.0, n + 1), np.zeros((n, 1)), 0)
+
+    assert result([1.0, 5.0, 2.0], [False, False, True]).worst() == 2
+    assert result([np.nan, 1.0, 0.5], [False] * 3).worst() == 1
+    assert result([np.nan, np.nan], [False, False]).worst() == 0  # none defined: the first

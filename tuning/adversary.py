@@ -22,6 +22,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import optax
 from jax import Array
 
 from tuning.objective import (
@@ -37,6 +38,7 @@ from tuning.objective import (
 )
 from wmrjax import Real, SampleRanges, Scenario, scenario_at
 from wmrjax.scenario_space import SLIP_BOX, ScenarioSpace
+from wmrjax.worst_case import projected_ascent
 
 
 class Adversary(NamedTuple):
@@ -89,7 +91,8 @@ def attacked(adversary: Adversary, points: Array, scenarios: Scenario) -> Scenar
 
 def attack(theta: Array, batch: Batch, points: Array, objective: Objective, adversary: Adversary):
     """points moved `adversary.steps` PGD steps up each scenario's robustness score
-    (`robust_weights`) at gains θ."""
+    (`robust_weights`) at gains θ: `wmrjax.worst_case.projected_ascent` with signed
+    steps of `step_size` × each entry's box width."""
     params = objective.space.to_params(jax.lax.stop_gradient(theta))
     low, high = adversary.space.box()
     step = jnp.broadcast_to(adversary.step_size * (high - low), points.shape)
@@ -100,12 +103,13 @@ def attack(theta: Array, batch: Batch, points: Array, objective: Objective, adve
             params, attacked(adversary, points, batch.scenarios), objective.cost, objective.settings
         )
         terms = normalised_terms(costs, batch.reference, t_final, objective.floors)
-        return jnp.sum(scenario_scores(terms, robust_weights(objective.weights)))
+        return jnp.sum(scenario_scores(terms, robust_weights(objective.weights))), None
 
+    signed = optax.chain(optax.scale_by_sign(), optax.scale_by_learning_rate(step))
+    ascend = projected_ascent(total_score, signed, adversary.space.project)
+    opt_state = signed.init(points)
     for _ in range(adversary.steps):  # unrolled: a few steps
-        grad = jax.grad(total_score)(points)
-        direction = jnp.sign(jnp.where(jnp.isfinite(grad), grad, 0.0))
-        points = adversary.space.project(points + step * direction)
+        points, opt_state, _ = ascend(points, opt_state)
     return points
 
 

@@ -21,6 +21,7 @@ from wmrjax import (
     slip_window,
     stack_scenarios,
 )
+from wmrjax._numerics import worst_index
 
 # what users measure, each a field of the report; see `user_metrics` for the windows
 METRICS = (
@@ -129,14 +130,6 @@ def mean_of_defined(values: np.ndarray) -> float:
     return float(defined.mean()) if defined.size else float("nan")
 
 
-def _worst(values) -> int | None:
-    """Index of the scenario where a metric is largest, NaNs skipped (the first on a tie);
-    None if it is NaN on every scenario."""
-    values = np.asarray(values, dtype=float)
-    defined = np.flatnonzero(~np.isnan(values))
-    return int(defined[np.argmax(values[defined])]) if defined.size else None
-
-
 def _at(values, i: int | None) -> float:
     return math.nan if i is None else float(values[i])
 
@@ -190,7 +183,7 @@ def compare(names: list[str], before: dict, after: dict) -> dict:
     worst = {}
     for m in METRICS:
         b, a = before[m], after[m]
-        i_b, i_a = _worst(b), _worst(a)
+        i_b, i_a = worst_index(b), worst_index(a)  # NaN skipped; None: all NaN
         worst_b, worst_a = _at(b, i_b), _at(a, i_a)
         worst[m] = {
             "before": worst_b,

@@ -8,6 +8,9 @@ multi-host run started with `jax.distributed.initialize`: then every process
 passes the same whole batch and gets the whole result back (docs/performance.md,
 "Several processes, a cluster, several GPUs").
 
+`map_chunks` runs a batch too large for one call (memory) a chunk at a time, every
+chunk of one shape (the last padded), so that it compiles once.
+
 `configure_cpu` sets XLA flags, so it must run before JAX creates its backends
 (before the first array); the command-line tools call it first.
 """
@@ -16,6 +19,7 @@ import os
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
@@ -85,6 +89,53 @@ def whole(tree):
     return jax.tree.map(gathered, tree)
 
 
+def _size(batch) -> int:
+    return jax.tree.leaves(batch)[0].shape[0]
+
+
+def padded(batch, size: int):
+    """batch (a pytree with a common leading axis of n ≤ size entries) padded to `size`
+    entries with copies of its last entry; the batch itself when n = size."""
+    pad = size - _size(batch)
+    if not pad:
+        return batch
+    return jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, 0)]), batch)
+
+
+def chunk_size(n: int, most: int) -> int:
+    """Entries per chunk when n entries run at most `most` at a time: as few chunks as
+    `most` allows, as equal as possible (`map_chunks` pads the last one to this size)."""
+    if most < 1:
+        raise ValueError(f"a chunk must hold at least 1 entry, got {most}")
+    return -(-n // -(-n // most))
+
+
+def map_chunks(fn, batch, most: int, *, done=None):
+    """fn over `batch` a chunk at a time: the results as NumPy arrays, in the batch's order.
+
+    fn must map a batch (a pytree with a common leading axis) to a pytree with the same
+    leading axis, each entry depending on its own entry only (as for `over_devices`). The
+    batch runs in consecutive chunks of `chunk_size(n, most)` entries, the last padded
+    with copies of the batch's last entry (`padded`), so that fn sees one shape: a jitted
+    fn compiles once. The padding is cut from the results. done: called with the count
+    of entries of each chunk once it is done (a progress display).
+    """
+    n = _size(batch)
+    if n < 1:
+        raise ValueError("map_chunks needs a batch of at least 1 entry")
+    size = chunk_size(n, most)
+    batch = jax.tree.map(jnp.asarray, batch)  # every chunk a JAX array, padded or not
+    parts = []
+    for start in range(0, n, size):
+        count = min(size, n - start)
+        chunk = jax.tree.map(lambda x, start=start, count=count: x[start : start + count], batch)
+        out = fn(padded(chunk, size))
+        parts.append(jax.tree.map(lambda x, count=count: np.asarray(x)[:count], out))
+        if done is not None:
+            done(count)
+    return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
+
+
 def over_devices(fn, batch):
     """fn(batch) with the batch's leading axis split over all devices.
 
@@ -98,12 +149,12 @@ def over_devices(fn, batch):
     jit the result stays one global array split over the processes.
     """
     n_devices = len(jax.devices())
-    n = jax.tree.leaves(batch)[0].shape[0]
+    n = _size(batch)
     if n < n_devices:
         return fn(batch)
     pad = -n % n_devices
     if pad:
-        batch = jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, 0)]), batch)
+        batch = padded(batch, n + pad)
     sharding = batch_sharding()
     traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(batch))
     if traced:

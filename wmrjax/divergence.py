@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from wmrjax._numerics import all_finite
 from wmrjax.kinematic_law import target_in_body, tracking_error
 from wmrjax.plant import heading
 from wmrjax.robot import RobotParams
@@ -94,8 +95,7 @@ def health(
         zeta1=jnp.abs(zeta[0]) - limits.zeta1_min if singular else jnp.full_like(zeta[0], jnp.inf),
         state=1.0 - jnp.maximum(speed, gains),
     )
-    leaves = [pose, wheel_speed, *jax.tree.leaves(controller_state)]
-    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+    finite = all_finite((pose, wheel_speed, controller_state))
     codes = [Reason.NONFINITE, Reason.ERROR_BOUND, Reason.SINGULAR, Reason.STATE_BOUND]
     reason = jnp.select(
         [~finite, m.error < 0, m.zeta1 < 0, m.state < 0],

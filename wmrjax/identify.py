@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from wmrjax._numerics import finite_or_none
 from wmrjax.integrators import rk4
 from wmrjax.logs import LogNoise, RobotLog
 from wmrjax.plants import PaperPlant, Plant
@@ -43,7 +44,7 @@ from wmrjax.scenario import Scenario, paper_scenario, with_knots
 from wmrjax.scenario_file import load_scenario, scenario_to_dict
 from wmrjax.scenario_space import ScenarioSpace
 from wmrjax.signals import signals_at
-from wmrjax.space import Positive, Real, load_json, path_name
+from wmrjax.space import DOMAINS, Positive, Real, load_json, path_name
 
 ROBOT_LEAVES = ("robot.m_g", "robot.i_g", "robot.i_w")  # what the dynamics can tell apart
 SLIP_LEAVES = ("slip.amp", "slip.bias")  # linear in the slips: no local minima
@@ -294,7 +295,7 @@ class Identification:
         """The true robot's standard errors by `RobotParams` field; None: not fitted or
         not identifiable."""
         leaves = self.leaf_stderr()
-        return {f: _finite(leaves.get(f"robot.{f}")) for f in RobotParams._fields}
+        return {f: finite_or_none(leaves.get(f"robot.{f}")) for f in RobotParams._fields}
 
     def to_dict(self) -> dict:
         """What identified.json holds: the true robot as `robot` (SI units) with
@@ -305,7 +306,7 @@ class Identification:
         scenario found."""
         found = scenario_to_dict(self.scenario)
         spread = {
-            name: {"kind": type(domain).__name__, "stderr": _finite(value)}
+            name: {"kind": domain.kind, "stderr": finite_or_none(value)}
             for (name, value), domain in zip(
                 self.leaf_stderr().items(), self.space.params.domains, strict=True
             )
@@ -315,7 +316,7 @@ class Identification:
             "robot_stderr": self.robot_stderr(),
             "dynamics": dict(zip(DYNAMICS, self.dynamics.tolist(), strict=True)),
             "dynamics_stderr": dict(
-                zip(DYNAMICS, (_finite(x) for x in self.dynamics_stderr), strict=True)
+                zip(DYNAMICS, (finite_or_none(x) for x in self.dynamics_stderr), strict=True)
             ),
             "slip": found["slip"],
             "disturbance": found["disturbance"],
@@ -323,7 +324,7 @@ class Identification:
                 {
                     "name": n,
                     "estimate": float(e),
-                    "stderr": _finite(s),
+                    "stderr": finite_or_none(s),
                     "identifiable": bool(i),
                     "at_bound": bool(b),
                 }
@@ -423,18 +424,6 @@ def natural(space: ScenarioSpace, theta: Array) -> Array:
     return jnp.concatenate([jnp.ravel(x) for x in jax.tree.leaves(space.params.to_params(theta))])
 
 
-def _finite(value):
-    """A standard error as JSON: a number or nested lists of numbers, None where not
-    finite (not identifiable, or not fitted)."""
-    if value is None:
-        return None
-
-    def entry(x):
-        return [entry(y) for y in x] if isinstance(x, list) else (x if math.isfinite(x) else None)
-
-    return entry(np.asarray(value, dtype=float).tolist())
-
-
 def load_identified(path, accept_failed: bool = False) -> tuple[Scenario, dict]:
     """(scenario, spread) of an identified.json; a plain scenario file (`save_scenario`)
     gives an empty spread. A file whose verdict is failed raises ValueError naming its
@@ -460,8 +449,9 @@ def failure_causes(data) -> list[str]:
 
 def draws_around(scenario: Scenario, spread: dict, key: Array, n: int, widen: float = 1.0):
     """n scenarios (a batch) around `scenario`: each leaf of `spread` drawn with standard
-    deviation widen × its standard error (log-normal for a `Positive` leaf, so that it stays
-    positive; an entry without one is kept), every other leaf as in `scenario`."""
+    deviation widen × its standard error (its domain's `perturbed`: log-normal for a
+    `Positive` leaf, so that it stays positive; an entry without one is kept), every
+    other leaf as in `scenario`. A kind not in `wmrjax.space.DOMAINS` raises ValueError."""
     if n < 1 or not widen >= 0:
         raise ValueError(f"need n >= 1 and widen >= 0, got n={n}, widen={widen}")
     batch = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *jnp.shape(x))), scenario)
@@ -477,11 +467,16 @@ def draws_around(scenario: Scenario, spread: dict, key: Array, n: int, widen: fl
         stderr = np.nan_to_num(stderr, nan=0.0).reshape(np.shape(leaf)[1:]) * widen
         stderr = jnp.broadcast_to(stderr, leaf.shape)
         noise = jax.random.normal(keys[name], jnp.shape(leaf), leaf.dtype)
-        if spread[name]["kind"] == "Positive":
-            leaves.append(leaf * jnp.exp(stderr / leaf * noise))
-        else:
-            leaves.append(leaf + stderr * noise)
+        leaves.append(_domain_of(name, spread[name]).perturbed(leaf, stderr, noise))
     return treedef.unflatten(leaves)
+
+
+def _domain_of(name: str, entry: dict):
+    """The domain (`wmrjax.space.DOMAINS`) of a spread entry, by the kind it names."""
+    kind = entry.get("kind")
+    if not isinstance(kind, str) or kind not in DOMAINS:
+        raise ValueError(f"spread.{name}.kind must be one of {sorted(DOMAINS)}, got {kind!r}")
+    return DOMAINS[kind]
 
 
 def prediction_error(

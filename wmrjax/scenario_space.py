@@ -2,10 +2,11 @@
 
 A `ScenarioSpace` names leaves of a template `Scenario` by path ("slip.amp",
 "disturbance.bias", "estimate.m_g", "slip.knots", ...) with a `Positive` or `Real`
-domain each, and is a `ParamSpace` over those leaves: the same coordinates θ,
-box, projection and columns as the tuner's gains. An adversary searches θ;
-`scenario(theta, base)` puts the moved leaves into a scenario (any scenario of
-the template's structure, so a batch is a vmap over (θ, base)).
+domain each, and is a `ParamSpace` over those leaves (a subclass): the same
+coordinates θ, box, projection, columns and files as the tuner's gains. An
+adversary searches θ; `scenario(theta, base)` puts the moved leaves into a
+scenario (any scenario of the template's structure, so a batch is a vmap over
+(θ, base)).
 
 `SPACES` holds the named spaces of `python -m experiments.worst_case --space`.
 """
@@ -28,13 +29,17 @@ def _leaves_by_path(scenario: Scenario) -> dict[str, Array]:
     return {path_name(path): leaf for path, leaf in flat}
 
 
-class ScenarioSpace:
+class ScenarioSpace(ParamSpace):
     """The leaves of `template` named in `domains`, free within their boxes.
 
     template: a single `Scenario` (no batch axis), the space's default point;
     domains: {leaf path: `Positive` or `Real`}, bounds in the leaf's units,
     applying to each entry of an array leaf. Every box must be finite, so that
     it can be sampled uniformly.
+
+    It is a `ParamSpace` whose parameters are {leaf path: value} of the free leaves
+    (its `default`: the template's, clipped into the box): its names, coordinates,
+    box, projection, columns and JSON files are those of every `ParamSpace`.
     """
 
     def __init__(self, template: Scenario, domains: dict):
@@ -47,11 +52,9 @@ class ScenarioSpace:
             raise ValueError(
                 f"no scenario leaves {unknown}{hint}; the template's leaves are {sorted(leaves)}"
             )
-        self.template = template
-        self.treedef = jax.tree.structure(template)
         default = {name: jnp.clip(leaves[name], d.low, d.high) for name, d in domains.items()}
-        self.params = ParamSpace(default, dict(domains))
-        self.size = self.params.size
+        super().__init__(default, dict(domains))
+        self.template = template
         low, high = self.box()
         if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
             raise ValueError(
@@ -59,29 +62,22 @@ class ScenarioSpace:
                 f"got {domains}"
             )
 
-    def names(self) -> tuple[str, ...]:
-        """One name per entry of θ, e.g. "slip.amp1"."""
-        return self.params.names()
-
-    def box(self):
-        """(low, high) of θ, each (size,)."""
-        return self.params.box()
-
-    def project(self, theta: Array) -> Array:
-        """θ (..., size) clipped into the box."""
-        low, high = (jnp.broadcast_to(b, jnp.shape(theta)) for b in self.box())
-        return jnp.clip(theta, low, high)
+    @property
+    def params(self) -> ParamSpace:
+        """The space itself, as a `ParamSpace` (what `space.params` gave before the two
+        were one)."""
+        return self
 
     def origin(self) -> Array:
         """θ of the template (its leaves clipped into the box)."""
-        return self.params.to_vector(self.params.default)
+        return self.to_vector(self.default)
 
     def scenario(self, theta: Array, base: Scenario | None = None) -> Scenario:
         """base (default: the template) with the free leaves set from θ (size,)."""
-        values = self.params.to_params(theta)
+        values = self.to_params(theta)
         base = self.template if base is None else base
         flat, treedef = jax.tree_util.tree_flatten_with_path(base)
-        if treedef != self.treedef:
+        if treedef != jax.tree.structure(self.template):
             raise ValueError(
                 "base must have the template's structure (e.g. knots, if the template has them)"
             )
@@ -91,8 +87,8 @@ class ScenarioSpace:
     def coordinates(self, scenario: Scenario) -> Array:
         """θ of a scenario's free leaves, clipped into the box."""
         leaves = _leaves_by_path(scenario)
-        free = {name: leaves[name] for name in self.params.leaf_names}
-        return self.project(self.params.to_vector(free))
+        free = {name: leaves[name] for name in self.leaf_names}
+        return self.project(self.to_vector(free))
 
     def sample(self, key: Array, n: int) -> Array:
         """n points θ (n, size) drawn uniformly in the box (in θ: log-uniform for `Positive`)."""

@@ -20,8 +20,11 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 from jax import Array
 from jax.flatten_util import ravel_pytree
+
+from wmrjax._numerics import all_finite
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,8 +49,14 @@ class Positive:
 
     def admits(self, x: np.ndarray) -> bool:
         """Whether every entry of x is in the domain."""
-        return bool(np.all(np.isfinite(x)) and np.all(x > 0))
+        return bool(all_finite(x, np) and np.all(x > 0))
 
+    def perturbed(self, x: Array, stderr: Array, noise: Array) -> Array:
+        """x moved by `noise` (standard normal draws) at standard error `stderr` (x's
+        units): log-normal, x·exp(stderr/x·noise), so that it stays > 0."""
+        return x * jnp.exp(stderr / x * noise)
+
+    kind = "Positive"  # its name in files (`DOMAINS`)
     requirement = "finite and > 0"
 
 
@@ -70,9 +79,19 @@ class Real:
 
     def admits(self, x: np.ndarray) -> bool:
         """Whether every entry of x is in the domain."""
-        return bool(np.all(np.isfinite(x)))
+        return bool(all_finite(x, np))
 
+    def perturbed(self, x: Array, stderr: Array, noise: Array) -> Array:
+        """x moved by `noise` (standard normal draws) at standard error `stderr` (x's
+        units): normal, x + stderr·noise."""
+        return x + stderr * noise
+
+    kind = "Real"  # its name in files (`DOMAINS`)
     requirement = "finite"
+
+
+# the domains by the name that files give them (identified.json's spread "kind")
+DOMAINS = {domain.kind: domain for domain in (Positive(), Real())}
 
 
 def _is_domain(leaf) -> bool:
@@ -150,9 +169,9 @@ class ParamSpace:
         return np.array(low, dtype=float), np.array(high, dtype=float)
 
     def project(self, theta: Array) -> Array:
-        """θ clipped into the box."""
-        low, high = self.box()
-        return jnp.clip(theta, low, high)
+        """θ (..., size) clipped into the box (`optax.projections.projection_box`)."""
+        low, high = (jnp.broadcast_to(b, jnp.shape(theta)) for b in self.box())
+        return optax.projections.projection_box(theta, low, high)
 
     def columns(self, theta) -> dict[str, float]:
         """{name: value in natural units} of θ, for a history row."""

@@ -21,8 +21,10 @@ import numpy as np
 import optax
 from jax import Array
 
+from wmrjax._numerics import worst_index
 from wmrjax.control import Controller
 from wmrjax.costs import CostConfig, Costs
+from wmrjax.devices import map_chunks
 from wmrjax.plants import PaperPlant, Plant
 from wmrjax.rollout import rollout_batch
 from wmrjax.saturation import HardSaturation, Saturation
@@ -93,22 +95,40 @@ def evaluator(attack: Attack, space: ScenarioSpace):
     return evaluate
 
 
+def projected_ascent(score, optimizer, project):
+    """One projected step up `score`: (theta, opt_state) -> (theta, opt_state, aux).
+
+    score: theta -> (a scalar to raise, aux), differentiated in reverse mode; a
+    non-finite entry of its gradient (NaN, ±inf) is taken as 0, so that it moves
+    nothing. optimizer: an optax transformation, given the negated gradient (optax
+    descends); project: theta -> theta in the box (`ParamSpace.project`). aux is that
+    at the theta before the step.
+    """
+
+    def step(theta, opt_state):
+        (_, aux), grad = jax.value_and_grad(score, has_aux=True)(theta)
+        grad = jnp.where(jnp.isfinite(grad), grad, 0.0)
+        updates, opt_state = optimizer.update(-grad, opt_state, theta)
+        return project(optax.apply_updates(theta, updates)), opt_state, aux
+
+    return step
+
+
 def ascent_step(attack: Attack, space: ScenarioSpace, optimizer):
     """(thetas, opt_state) -> (thetas, opt_state, value, diverged): one projected step
-    up the surrogate, each row of thetas (n, size) its own restart; value and diverged
-    are those at the thetas before the step. Jitted; reverse mode."""
+    up the surrogate (`projected_ascent`), each row of thetas (n, size) its own
+    restart; value and diverged are those at the thetas before the step. Jitted."""
 
     def total(thetas):
         costs = _costs(attack, space, thetas)
         value, surrogate = attack_scores(costs, attack)
         return jnp.sum(surrogate), (value, costs.diverged)
 
+    ascend = projected_ascent(total, optimizer, space.project)
+
     @jax.jit
     def step(thetas, opt_state):
-        (_, (value, diverged)), grad = jax.value_and_grad(total, has_aux=True)(thetas)
-        grad = jnp.where(jnp.isfinite(grad), grad, 0.0)
-        updates, opt_state = optimizer.update(-grad, opt_state, thetas)
-        thetas = space.project(optax.apply_updates(thetas, updates))
+        thetas, opt_state, (value, diverged) = ascend(thetas, opt_state)
         return thetas, opt_state, value, diverged
 
     return step
@@ -134,9 +154,9 @@ class SearchResult(NamedTuple):
 
     def worst(self) -> int:
         """Index of the worst point found: a divergence if any, else the largest value
-        (a NaN counts as none)."""
-        values = np.where(np.isnan(self.values), -np.inf, self.values)
-        return int(np.argmax(np.where(self.diverged, np.inf, values)))
+        (`wmrjax._numerics.worst_index`: a NaN is skipped; 0 if every value is NaN)."""
+        index = worst_index(np.where(self.diverged, np.inf, self.values))
+        return 0 if index is None else index
 
     def rollouts_to(self, threshold: float) -> float | None:
         """Rollouts spent when a value first reached threshold (inf: any divergence);
@@ -146,16 +166,15 @@ class SearchResult(NamedTuple):
 
 
 def random_search(evaluate, space: ScenarioSpace, key: Array, budget: int, chunk: int = 256):
-    """`budget` points uniform in the box, evaluated `chunk` at a time."""
+    """`budget` points uniform in the box, evaluated at most `chunk` at a time, in chunks
+    of one size (`wmrjax.devices.map_chunks`: `chunk_size(budget, chunk)` points, the
+    last padded), so that a jitted `evaluate` compiles once."""
     thetas = np.asarray(space.sample(key, budget))
-    started, values, diverged = time.perf_counter(), [], []
-    for i in range(0, budget, chunk):
-        value, div = evaluate(jnp.asarray(thetas[i : i + chunk]))
-        values.append(np.asarray(value))
-        diverged.append(np.asarray(div))
+    started = time.perf_counter()
+    values, diverged = map_chunks(evaluate, thetas, chunk)
     rollouts = np.arange(1, budget + 1, dtype=float)
     wall = time.perf_counter() - started
-    return SearchResult(np.concatenate(values), np.concatenate(diverged), rollouts, thetas, wall)
+    return SearchResult(values, diverged, rollouts, thetas, wall)
 
 
 def gradient_search(
