@@ -55,7 +55,7 @@ KINDS = ("diverged", "max_error", "peak_torque")  # the ways a scenario violates
 class Spec(NamedTuple):
     """What every scenario must meet, besides not diverging.
 
-    Fields:
+    Attributes:
         max_error: m, bound on max ‖e‖ from `settle` on (met when ≤).
         peak_torque: N·m, bound on max |τ| applied to a wheel over the run (met when ≤).
         settle: s, where the max ‖e‖ starts counting.

@@ -44,7 +44,7 @@ from wmrjax.worst_case import projected_ascent
 class Adversary(NamedTuple):
     """How robust tuning attacks its training scenarios.
 
-    Fields:
+    Attributes:
         space: the box the slips move in, over one training scenario's structure.
         steps: ascent steps per training step.
         step_size: each ascent step moves every entry by this fraction of its box width.

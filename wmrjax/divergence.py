@@ -39,7 +39,7 @@ class DivergenceLimits(NamedTuple):
     at t = 0: the law (15) cannot steer towards it (`kinematic_law="point"` can,
     and is not checked against zeta1_min).
 
-    Fields:
+    Attributes:
         error_max: m, bound on ‖e‖ (the paper's start has ‖e‖ = 3.5 m).
         zeta1_min: m, bound on |ζ1|, the target's distance ahead of the axle
             (h of (14) is singular at ζ1 = 0); it applies to the paper's
@@ -58,7 +58,7 @@ class DivergenceLimits(NamedTuple):
 class Margins(NamedTuple):
     """Signed distances of a state to the limits: > 0 inside, < 0 past the limit.
 
-    Fields:
+    Attributes:
         error: m², error_max² - ‖e‖².
         zeta1: m, |ζ1| - zeta1_min (+inf for a law without a singular set).
         state: dimensionless, 1 - the largest of max(|φ̇_R|, |φ̇_L|)/wheel_speed_max

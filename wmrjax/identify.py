@@ -209,7 +209,7 @@ def replay(scenario: Scenario, plant: Plant, state0: Array, t: Array, torque: Ar
 class Prediction(NamedTuple):
     """Open-loop predictions over the log (`prediction_error`).
 
-    Fields:
+    Attributes:
         horizon_s: s, each prediction's length.
         base_m: m, the RMS position error of the base scenario's.
         identified_m: m, the same of the identified scenario's.
@@ -223,7 +223,7 @@ class Prediction(NamedTuple):
 class Verdict(NamedTuple):
     """Whether an identification explains its log (`verdict`).
 
-    Fields:
+    Attributes:
         failed: True where any cause holds: the fit must not be used as the robot.
         causes: one sentence per reason it failed (empty if it did not).
         advice: what to try, by cause ("residuals: ...; solver: ..."; "" if none), in

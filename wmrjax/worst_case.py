@@ -137,7 +137,7 @@ def ascent_step(attack: Attack, space: ScenarioSpace, optimizer):
 class SearchResult(NamedTuple):
     """A search's rollouts in the order it ran them.
 
-    Fields:
+    Attributes:
         values: (n,) the attack's value of each rollout (+inf: diverged).
         diverged: (n,) bool.
         rollouts: (n,) the rollouts spent when each was known (a value-and-gradient
