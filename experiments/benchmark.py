@@ -6,7 +6,7 @@
     (scipy comes with the test extras: pip install -e ".[test]"; numba with
     pip install -e ".[bench]", and the table says when it is missing)
 
-One command measures, on this machine, with `wmrjax.devices.configure_cpu()`
+One command measures, on this machine, with `wmrjax._infra.devices.configure_cpu()`
 applied (every core a device, whole rollout loops compiled as one kernel):
 forward throughput of `tracking_cost_batch` in scenario-steps/s (RK4 steps ×
 scenarios; best of 3 runs after compiling) at several batch sizes in float64
@@ -34,7 +34,7 @@ import subprocess
 import sys
 import time
 
-from wmrjax.devices import configure_cpu
+from wmrjax._infra.devices import configure_cpu
 
 ACCURACY = 1e-4  # relative error of ∫‖e‖²dt on paper_scenario() against the fine reference
 AGREEMENT = 1e-8  # max relative difference baseline vs JAX (float64, same RK4 steps)
@@ -119,8 +119,8 @@ def _step_cost(w, jax, jnp, gains, scenario, dt) -> dict:
     stages. Left out: the angle additions that advance the signals (about 90 FLOP per
     step), the divergence check and the bookkeeping between steps.
     """
-    from wmrjax.rollout import LoopState, closed_loop
-    from wmrjax.signals import signals_at
+    from wmrjax.model.signals import signals_at
+    from wmrjax.sim.rollout import LoopState, closed_loop
 
     field = closed_loop(w.Robust(), w.PaperPlant(), w.HardSaturation())
     zero = jnp.zeros(())

@@ -7,7 +7,7 @@
 
 Draws N scenarios i.i.d. from `wmrjax.sample_scenarios` with `SampleRanges()`
 (the tuner's training distribution), each range optionally widened about its
-midpoint by --widen (its low end clipped at `wmrjax.scenario.RANGE_FLOORS`),
+midpoint by --widen (its low end clipped at `wmrjax.model.scenario.RANGE_FLOORS`),
 so that the distribution is at least as wide as the training one. Every
 scenario runs the controller (--controller: a registered name, FILE.py:CLASS or
 MODULE:CLASS) with its parameters (--gains, read with its space; default its
@@ -46,8 +46,8 @@ from experiments.common import (
     start_jax,
 )
 from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
-from wmrjax._numerics import finite_or_none, worst_index
-from wmrjax.compile_cache import add_compile_cache_flag
+from wmrjax._infra.compile_cache import add_compile_cache_flag
+from wmrjax._infra.numerics import finite_or_none, worst_index
 
 KINDS = ("diverged", "max_error", "peak_torque")  # the ways a scenario violates a `Spec`
 
@@ -104,8 +104,8 @@ def violation_bound(k: int, n: int, beta: float) -> float:
 
 def widen(ranges, factor: float):
     """`SampleRanges` with each (low, high) scaled by `factor` ≥ 1 about its midpoint, the
-    low end clipped at its floor (`wmrjax.scenario.RANGE_FLOORS`)."""
-    from wmrjax.scenario import RANGE_FLOORS
+    low end clipped at its floor (`wmrjax.model.scenario.RANGE_FLOORS`)."""
+    from wmrjax.model.scenario import RANGE_FLOORS
 
     if not (math.isfinite(factor) and factor >= 1):
         raise ValueError(f"widen factor must be finite and >= 1, got {factor}")
@@ -137,11 +137,11 @@ def batch_costs(controller, params, scenarios, *, chunk: int, quiet: bool = True
     (`Costs` of NumPy arrays, compile time s, run time s).
 
     options: those of `rollout_batch`. The batches are of equal size, the last padded
-    (`wmrjax.devices.map_chunks`), so one program is compiled (timed apart from the
+    (`wmrjax._infra.devices.map_chunks`), so one program is compiled (timed apart from the
     runs). quiet: no progress display (`tuning.cli.progress`, rollouts done per batch).
     """
     from wmrjax import rollout_batch
-    from wmrjax.devices import chunk_size, map_chunks
+    from wmrjax._infra.devices import chunk_size, map_chunks
 
     if chunk < 1:
         raise ValueError(f"chunk must be >= 1 scenario, got {chunk}")
@@ -172,7 +172,7 @@ def _scenario_summary(scenarios, i: int) -> dict:
 
 
 def _worst(values: np.ndarray) -> dict:
-    """The largest value and its scenario (`wmrjax._numerics.worst_index`: NaN skipped,
+    """The largest value and its scenario (`wmrjax._infra.numerics.worst_index`: NaN skipped,
     +inf the largest); None, None when every value is NaN."""
     index = worst_index(values)
     return {"value": None if index is None else float(values[index]), "index": index}
@@ -274,8 +274,8 @@ _probability = _number("in (0, 1)", lambda x: 0 < x < 1)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from wmrjax.kinematic_law import KINEMATIC_LAWS
-    from wmrjax.robust import ADAPTATIONS
+    from wmrjax.control.kinematic_law import KINEMATIC_LAWS
+    from wmrjax.control.robust import ADAPTATIONS
 
     spec = Spec()
     parser = make_parser("python -m experiments.certify", __doc__)

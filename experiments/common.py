@@ -10,8 +10,8 @@ from pathlib import Path
 import jax
 
 from tuning.cli import AFTER_RUN_FAILED, EXIT_HELP, OutputDirError, output_dir, warn
-from wmrjax.compile_cache import enable_compile_cache
-from wmrjax.devices import configure_cpu
+from wmrjax._infra.compile_cache import enable_compile_cache
+from wmrjax._infra.devices import configure_cpu
 
 
 def start_jax(compile_cache: bool) -> None:
@@ -61,9 +61,9 @@ def controller_from_flag(parser: argparse.ArgumentParser, spec: str, **options):
     given (not None); a bad spec, or an option that is not a field of the controller,
     is a usage error naming its flag."""
     from tuning.preflight import check_settings_apply
-    from wmrjax.control import Controller
+    from wmrjax._infra.validation import check_component
+    from wmrjax.control.protocol import Controller
     from wmrjax.registry import build_controller
-    from wmrjax.validation import check_component
 
     try:
         controller = build_controller(spec, **options)

@@ -7,7 +7,7 @@ The "real robot" is a scenario the tuner never sees: the Lagrangian plant, a tru
 outside the sinusoid family; seeded, --slip-seed), the paper's disturbance and target,
 and a controller model at 80 % of the nominal robot. It runs at --dt (default 0.25 ms,
 a converged step). Each deployment runs the current gains on it, logs the run at 100 Hz
-with `wmrjax.logs.LogNoise()` (1 cm, 0.01 rad, 1 %, 0.01 N·m), identifies it
+with `wmrjax.io.logs.LogNoise()` (1 cm, 0.01 rad, 1 %, 0.01 N·m), identifies it
 (`wmrjax.identify`: m_G, I_G, I_W, a 21-knot slip profile on the same grid, the
 disturbance's bias and
 amplitude, with the Lagrangian plant as the model), and re-tunes from the deployed gains
@@ -25,8 +25,8 @@ from pathlib import Path
 
 from experiments.common import after_run, checked_out, make_parser, start_jax
 from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
-from wmrjax.compile_cache import add_compile_cache_flag
-from wmrjax.export import FILE_NAMES
+from wmrjax._infra.compile_cache import add_compile_cache_flag
+from wmrjax.io.export import FILE_NAMES
 
 KNOT_COUNT, KNOT_STEP = 21, 1.0  # the real robot's slips: a knot every second over 20 s
 FIT_KNOTS, FIT_STEP = KNOT_COUNT, KNOT_STEP  # the identification fits the same family
@@ -68,7 +68,7 @@ def real_robot(seed: int):
     import jax.numpy as jnp
 
     from wmrjax import paper_scenario, with_knots
-    from wmrjax.identify import guess_scenario
+    from wmrjax.identification.identify import guess_scenario
 
     paper = paper_scenario()
     low = jax.random.uniform(jax.random.PRNGKey(seed), (KNOT_COUNT, 3), minval=-1.0, maxval=1.0)
@@ -120,8 +120,8 @@ def retune(scenario_file: Path, gains_file: Path | None, iterations: int, out: P
 def identified(log, out: Path):
     """Identify the log into out/identified.json; returns (that file, the `Identification`)."""
     from tuning.outputs import write_json
-    from wmrjax.identify import KNOT_LEAVES, guess_scenario, identify, knotted
-    from wmrjax.plants import LagrangianPlant
+    from wmrjax.identification.identify import KNOT_LEAVES, guess_scenario, identify, knotted
+    from wmrjax.model.plants import LagrangianPlant
 
     base = knotted(guess_scenario(), log, FIT_KNOTS, FIT_STEP)
     fit = identify(log, base, KNOT_LEAVES, plant=LagrangianPlant())
@@ -178,9 +178,9 @@ def main(argv=None) -> dict:
     from tuning.preflight import controller_of
     from tuning.run import tune
     from wmrjax import Gains, Robust
-    from wmrjax.export import FORMATS, export_all
-    from wmrjax.logs import log_from_trajectory
-    from wmrjax.scenario_file import save_scenario
+    from wmrjax.io.export import FORMATS, export_all
+    from wmrjax.io.logs import log_from_trajectory
+    from wmrjax.io.scenario_file import save_scenario
 
     default = None
     if args.default_gains:

@@ -12,7 +12,7 @@ JAX_COORDINATOR_ADDRESS, or a cluster launcher's variables (SLURM: SLURM_JOB_ID,
 SLURM_STEP_NODELIST, SLURM_NTASKS, SLURM_PROCID, SLURM_LOCALID; Open MPI's mpirun:
 OMPI_MCA_orte_hnp_uri, OMPI_COMM_WORLD_SIZE, OMPI_COMM_WORLD_RANK,
 OMPI_COMM_WORLD_LOCAL_RANK; Kubernetes, Cloud TPU). Every worker then computes, in
-float64, over all devices of all processes (`wmrjax.devices.over_devices`):
+float64, over all devices of all processes (`wmrjax._infra.devices.over_devices`):
 
 * sweep: `tracking_cost_batch(Gains.paper(), sample_scenarios(PRNGKey(0), --scenarios),
   t_final=--t-final)`, every field of the `Costs`;
@@ -38,7 +38,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from wmrjax.devices import configure_cpu
+from wmrjax._infra.devices import configure_cpu
 
 LAUNCH_TIMEOUT = 600.0  # s, the default wait for the workers of --launch
 POLL_INTERVAL = 0.2  # s between two looks at the workers of --launch
@@ -81,7 +81,7 @@ def tuner_step(scenarios, t_final: float) -> dict[str, np.ndarray]:
     from tuning.objective import Batch, batch_costs, reference_settings
     from tuning.preflight import controller_of
     from tuning.run import objective_of
-    from wmrjax.devices import replicate, whole
+    from wmrjax._infra.devices import replicate, whole
 
     config = TuneConfig(t_final=t_final, error_start=t_final / 2).checked()
     objective = objective_of(config, controller_of(config))

@@ -5,13 +5,14 @@
 The true robot is 1.3× as heavy as the nominal model (every mass and inertia), under the
 paper's slips and disturbance, tracking the figure-eight target (`wmrjax.figure_eight`:
 turning excites B(v)) with Gains.paper() for 20 s at 1 ms. Each seed logs that run at
-100 Hz with `wmrjax.logs.LogNoise()` (1 cm, 0.01 rad, 1 % wheel speeds, torques to
+100 Hz with `wmrjax.io.logs.LogNoise()` (1 cm, 0.01 rad, 1 % wheel speeds, torques to
 0.01 N·m) and identifies it from the model before identification (the nominal robot, no
-slip or disturbance known; `wmrjax.identify.guess_scenario`). Reports per quantity the
+slip or disturbance known; `wmrjax.identification.identify.guess_scenario`). Reports per
+quantity the
 truth, the mean estimate and standard error, the largest relative error, and the seeds
 whose ±1.96 standard errors cover the truth; and the RMS position error of 2 s open-loop
 predictions by the model before and after, and by the nominal robot given the true slips
-and disturbance; and each seed's verdict (`wmrjax.identify.verdict`). Writes
+and disturbance; and each seed's verdict (`wmrjax.identification.identify.verdict`). Writes
 identification.json to --out.
 """
 
@@ -20,7 +21,7 @@ import time
 
 from experiments.common import checked_out, make_parser, start_jax
 from tuning.cli import add_out_flags, add_quiet_flag, progress
-from wmrjax.compile_cache import add_compile_cache_flag
+from wmrjax._infra.compile_cache import add_compile_cache_flag
 
 COVER = 1.96  # standard errors: a 95 % interval
 WRITES = ("identification.json",)  # what a run writes to --out
@@ -44,7 +45,7 @@ def truths(truth, base) -> dict[str, float]:
     base's, so the fitted I_G stands for I_G + 2 ΔI_D and I_W for I_W + r² Δm_W."""
     import numpy as np
 
-    from wmrjax.identify import DYNAMICS, dynamics_of
+    from wmrjax.identification.identify import DYNAMICS, dynamics_of
 
     robot, held = truth.robot, base.robot
     values = dict(zip(DYNAMICS, np.asarray(dynamics_of(robot)).tolist(), strict=True))
@@ -70,9 +71,15 @@ def main(argv=None) -> dict:
 
     from tuning.outputs import write_json
     from wmrjax import Gains, figure_eight, paper_scenario, simulate
-    from wmrjax.identify import DYNAMICS, guess_scenario, identify, prediction_error, verdict
-    from wmrjax.logs import log_from_trajectory
-    from wmrjax.plants import PLANTS
+    from wmrjax.identification.identify import (
+        DYNAMICS,
+        guess_scenario,
+        identify,
+        prediction_error,
+        verdict,
+    )
+    from wmrjax.io.logs import log_from_trajectory
+    from wmrjax.model.plants import PLANTS
 
     plant = PLANTS[args.plant]
     paper = figure_eight(paper_scenario())

@@ -21,7 +21,7 @@ try:
 except ImportError:  # an optional extra: rollout says how to install it
     numba = None
 
-ZETA1_GUARD = 1e-3  # m, as in wmrjax.kinematic_law
+ZETA1_GUARD = 1e-3  # m, as in wmrjax.control.kinematic_law
 ROBOT_FIELDS = ("m_g", "i_g", "a", "c", "m_w", "i_w", "i_d", "b", "r")
 LAYOUT = (  # (key of numpy_model.scenario_arrays, columns): the parameter table's column order
     ("slip_bias", 3),

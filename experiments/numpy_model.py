@@ -12,7 +12,7 @@ scenarios that stay healthy.
 
 import numpy as np
 
-ZETA1_GUARD = 1e-3  # m, as in wmrjax.kinematic_law
+ZETA1_GUARD = 1e-3  # m, as in wmrjax.control.kinematic_law
 
 
 def scenario_arrays(scenario) -> dict:

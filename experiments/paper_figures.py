@@ -4,13 +4,13 @@
                                         [--dt 2.5e-4] [--quiet]
 
 Runs, at a converged step (default dt = 0.25 ms; the printed layers are stiff
-inside the layer, see `wmrjax.layers`):
+inside the layer, see `wmrjax.control.layers`):
 
 * robust, smooth layers: `Gains.paper()` with the project's layers (the default);
 * robust, paper layers: the same gains with the printed piecewise (29), (36);
 * FL: the feedback-linearisation baseline, flagged at its divergence (default limits);
 * FL, guard only: FL with every divergence limit relaxed, so that only the |ζ1|
-  floor inside h⁻¹ (`wmrjax.kinematic_law.ZETA1_GUARD`) keeps it going;
+  floor inside h⁻¹ (`wmrjax.control.kinematic_law.ZETA1_GUARD`) keeps it going;
 * with --gains FILE (e.g. the tuner's gains.json): the tuned robust controller,
   both layer variants;
 * with --controller SPEC (a registered name, FILE.py:CLASS or MODULE:CLASS) other
@@ -43,7 +43,7 @@ from experiments.common import (
     start_jax,
 )
 from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
-from wmrjax.compile_cache import add_compile_cache_flag
+from wmrjax._infra.compile_cache import add_compile_cache_flag
 
 SETTLE = 10.0  # s: where the paper reads its figures
 RELAXED = dict(error_max=math.inf, zeta1_min=0.0, wheel_speed_max=math.inf, adaptive_max=math.inf)

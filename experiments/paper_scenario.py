@@ -8,7 +8,7 @@ rollout that diverged, else t_final): RMS ‖e‖, max ‖e‖ after --settle,
 ∫‖e‖²dt, RMS and peak torque; then the loss over the whole horizon (which
 charges the horizon lost to divergence) and the wall time of one rollout after
 compilation (median of --repeats, this machine). Compiled code is cached on
-disk (see `wmrjax.compile_cache`) unless --no-compile-cache.
+disk (see `wmrjax._infra.compile_cache`) unless --no-compile-cache.
 """
 
 import time
@@ -17,8 +17,8 @@ import jax
 import numpy as np
 
 from experiments.common import make_parser
-from wmrjax.compile_cache import add_compile_cache_flag, enable_compile_cache
-from wmrjax.devices import configure_cpu
+from wmrjax._infra.compile_cache import add_compile_cache_flag, enable_compile_cache
+from wmrjax._infra.devices import configure_cpu
 
 
 def main(argv=None) -> dict:

@@ -29,7 +29,7 @@ from experiments.common import after_run, checked_out, make_parser
 from tuning import optimize
 from tuning.cli import add_out_flags, add_quiet_flag, progress
 from tuning.config import TuneConfig
-from wmrjax.compile_cache import add_compile_cache_flag
+from wmrjax._infra.compile_cache import add_compile_cache_flag
 
 DEFAULT_WEIGHTS = (1.0, 2.0, 3.5, 6.0, 10.0)
 METRICS = ("whole_error", "tracking_error", "rms_torque")  # what the front plots

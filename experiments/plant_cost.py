@@ -10,7 +10,7 @@ tuner takes it) for each variant:
 * paper: the printed plant (12), no torque limit (the reference);
 * paper, 50 N·m hard / smooth: the same with ±50 N·m motors, `saturation="hard"` or
   `"smooth"`, and `adaptation="conditional"`;
-* lagrangian: `plant="lagrangian"` (`wmrjax.lagrangian`), no limit.
+* lagrangian: `plant="lagrangian"` (`wmrjax.model.lagrangian`), no limit.
 
 Each is compiled ahead of time, then run once (runs are seconds long); the ratios
 divide by the paper plant's time of the same kind. Prints a table; --out writes JSON.
@@ -21,7 +21,7 @@ from pathlib import Path
 
 from experiments.common import make_parser
 from tuning.outputs import write_json
-from wmrjax.devices import configure_cpu
+from wmrjax._infra.devices import configure_cpu
 
 VARIANTS = {  # name -> (torque limit N·m, tracking_cost options)
     "paper": (None, {}),

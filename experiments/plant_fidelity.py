@@ -6,7 +6,7 @@
 Both controllers (`Gains.paper()`; FL uses its Λ and K) run on `paper_scenario()`
 and on the tuner's held-out batch (`tuning.evaluation.heldout_set`: the named
 scenarios, the paper's among them, and --heldout-size drawn ones) under each plant (`plant="paper"`,
-`plant="lagrangian"`, `wmrjax.lagrangian`). Gains tuned on one plant
+`plant="lagrangian"`, `wmrjax.model.lagrangian`). Gains tuned on one plant
 (`python -m tuning.optimize --plant paper|lagrangian`, their gains.json) are
 evaluated on both. Reports ∫‖e‖²dt over the run and from --error-start, the
 number diverged, RMS and peak torque (means over the batch, over the healthy
@@ -21,7 +21,7 @@ import numpy as np
 from experiments.common import after_run, checked_out, make_parser, start_jax
 from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
 from tuning.outputs import write_json
-from wmrjax.compile_cache import add_compile_cache_flag
+from wmrjax._infra.compile_cache import add_compile_cache_flag
 
 PLANTS = ("paper", "lagrangian")
 

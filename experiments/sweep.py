@@ -33,7 +33,7 @@ import numpy as np
 
 from experiments.common import after_run, checked_out, make_parser, start_jax
 from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
-from wmrjax.compile_cache import add_compile_cache_flag
+from wmrjax._infra.compile_cache import add_compile_cache_flag
 
 
 class Grid(NamedTuple):
@@ -104,7 +104,7 @@ GRIDS = (
         _model,
     ),
 )
-REASON_MARK = {0: "", 1: "N", 2: "E", 3: "S", 4: "X"}  # wmrjax.divergence.Reason values
+REASON_MARK = {0: "", 1: "N", 2: "E", 3: "S", 4: "X"}  # wmrjax.sim.divergence.Reason values
 CONTROLLERS = ("robust", "fl")
 WRITES = ("sweep.json", *(f"sweep_{grid.name}.png" for grid in GRIDS))
 
@@ -114,11 +114,11 @@ def evaluate_grid(
 ):
     """Costs of every cell (size × size, y along axis 0) and the wall time in s.
 
-    chunk: cells per batch, at most (`wmrjax.devices.map_chunks`, the last batch padded;
+    chunk: cells per batch, at most (`wmrjax._infra.devices.map_chunks`, the last batch padded;
     None: the whole grid in one); done: called with the cells of each batch done.
     """
     import wmrjax as w
-    from wmrjax.devices import map_chunks
+    from wmrjax._infra.devices import map_chunks
 
     xs = jnp.linspace(*grid.x_range, size)
     ys = jnp.linspace(*grid.y_range, size)

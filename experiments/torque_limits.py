@@ -6,12 +6,12 @@
 
 For each limit (N·m per wheel, on the true robot and the controller's model) the
 robust controller runs the tuner's held-out batch (`tuning.evaluation.heldout_set`)
-over 20 s: `Gains.paper()` with every kinematic law (`wmrjax.kinematic_law.KINEMATIC_LAWS`)
-and every adaptive law (`wmrjax.robust.ADAPTATIONS`), and the gains of
+over 20 s: `Gains.paper()` with every kinematic law (`wmrjax.control.kinematic_law.KINEMATIC_LAWS`)
+and every adaptive law (`wmrjax.control.robust.ADAPTATIONS`), and the gains of
 `--tuned LIMIT=FILE` (a gains.json of `python -m tuning.optimize --torque-limit
 LIMIT`) with --tuned-kinematic-law and --tuned-adaptation (default "point" and
 "bounded", the tuner's defaults under a limit). A scenario is lost when its
-rollout diverges (each row counts the reasons, `wmrjax.divergence.Reason`) or
+rollout diverges (each row counts the reasons, `wmrjax.sim.divergence.Reason`) or
 when its target is astray: max ‖e‖ after settling larger than the look-ahead
 distance C. The error and torque columns are per rollout over its healthy
 window, then averaged over the scenarios.
@@ -41,7 +41,7 @@ import numpy as np
 from experiments.common import checked_out, make_parser, start_jax
 from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
 from tuning.outputs import write_json
-from wmrjax.compile_cache import add_compile_cache_flag
+from wmrjax._infra.compile_cache import add_compile_cache_flag
 
 
 def lagging_deficit(need: np.ndarray, t: np.ndarray, rate: float) -> float:
@@ -66,8 +66,8 @@ def slip_drift(scenario, limit: float, window: float = 2.0, n: int = 2001) -> tu
     import jax
     import jax.numpy as jnp
 
-    from wmrjax.robot import mass_entries, slip_coupling_entries
-    from wmrjax.signals import signals_at
+    from wmrjax.model.robot import mass_entries, slip_coupling_entries
+    from wmrjax.model.signals import signals_at
 
     t_on = float(scenario.slip.t_on)
     t = np.linspace(t_on, t_on + window, n)
@@ -166,8 +166,8 @@ def _tuned(parser, specs: list[str], limits: list[float]) -> dict:
 
 
 def build_parser():
-    from wmrjax.kinematic_law import KINEMATIC_LAWS
-    from wmrjax.robust import ADAPTATIONS
+    from wmrjax.control.kinematic_law import KINEMATIC_LAWS
+    from wmrjax.control.robust import ADAPTATIONS
 
     parser = make_parser("python -m experiments.torque_limits", __doc__)
     parser.add_argument(
@@ -223,8 +223,8 @@ def main(argv=None) -> dict:
 
     import wmrjax as w
     from tuning.evaluation import heldout_set
-    from wmrjax.kinematic_law import KINEMATIC_LAWS
-    from wmrjax.robust import ADAPTATIONS
+    from wmrjax.control.kinematic_law import KINEMATIC_LAWS
+    from wmrjax.control.robust import ADAPTATIONS
 
     names, batch = heldout_set(1000, args.heldout_size, w.SampleRanges())
     settings = {

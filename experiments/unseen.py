@@ -24,7 +24,7 @@ from experiments.common import (
     start_jax,
 )
 from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
-from wmrjax.compile_cache import add_compile_cache_flag
+from wmrjax._infra.compile_cache import add_compile_cache_flag
 
 
 def build_parser():

@@ -8,7 +8,7 @@ search and CMA-ES each spend `--budget` rollouts on the same attack of a fixed
 controller (--controller: a registered name, FILE.py:CLASS or MODULE:CLASS) with
 its parameters (--gains, read with its space; default its default_params()):
 `--objective` (ISE from --error-start, max ‖e‖ after --settle, or peak torque)
-over the same box (`--space`, `wmrjax.scenario_space.SPACES`). A
+over the same box (`--space`, `wmrjax.search.scenario_space.SPACES`). A
 value-and-gradient is counted as the rollouts it costs in wall time, measured at
 the start of the run (the "cost_ratio" of worst_case.json; null when --methods
 has no gradient). Reported per method, over the seeds: the worst
@@ -37,8 +37,8 @@ from experiments.common import (
     start_jax,
 )
 from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
-from wmrjax._numerics import finite_or_none, worst_index
-from wmrjax.compile_cache import add_compile_cache_flag
+from wmrjax._infra.compile_cache import add_compile_cache_flag
+from wmrjax._infra.numerics import finite_or_none, worst_index
 
 METHODS = ("gradient", "random", "cmaes")
 RANDOM_CHUNK = 256  # random search evaluates at most this many points per call
@@ -49,8 +49,8 @@ WRITES = ("worst_case.json", "worst_theta.json", "worst_case.png")
 
 def build_parser():
     """The command line of `python -m experiments.worst_case`."""
-    from wmrjax.scenario_space import SPACES
-    from wmrjax.worst_case import OBJECTIVES
+    from wmrjax.search.scenario_space import SPACES
+    from wmrjax.search.worst_case import OBJECTIVES
 
     parser = make_parser("python -m experiments.worst_case", __doc__.split("\n\n")[2])
     add = parser.add_argument
@@ -197,9 +197,9 @@ def main(argv=None) -> dict:
 
     from tuning.outputs import write_json
     from wmrjax import CostConfig, SaveAt, rollout
-    from wmrjax.devices import chunk_size
-    from wmrjax.scenario_space import SPACES
-    from wmrjax.worst_case import (
+    from wmrjax._infra.devices import chunk_size
+    from wmrjax.search.scenario_space import SPACES
+    from wmrjax.search.worst_case import (
         Attack,
         ascent_step,
         cmaes_search,

@@ -9,7 +9,7 @@ import pytest
 
 import wmrjax as w
 from experiments import certify
-from wmrjax.scenario import RANGE_FLOORS
+from wmrjax.model.scenario import RANGE_FLOORS
 
 SETTINGS = {"dt": 5e-3, "t_final": 2.0, "cost": w.CostConfig(settle=1.0)}
 

@@ -12,7 +12,7 @@ import jax
 logging.basicConfig(level=logging.WARNING)
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_log_compiles", True)  # cache hits and misses as warnings
-from wmrjax.compile_cache import enable_compile_cache
+from wmrjax._infra.compile_cache import enable_compile_cache
 enable_compile_cache(sys.argv[1])
 import wmrjax as w
 print(float(w.tracking_cost(w.Gains.paper(), w.paper_scenario(), t_final=0.3).loss))

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import wmrjax as w
-from wmrjax.plants import PLANTS
+from wmrjax.control.saturation import SATURATIONS
+from wmrjax.model.plants import PLANTS
 from wmrjax.registry import CONTROLLERS, by_name, load_controller
-from wmrjax.saturation import SATURATIONS
 
 EXAMPLE = Path(__file__).parents[1] / "docs" / "examples" / "pid_feedforward.py"
 LIMIT = 20.0  # N·m on the first scenario: every controller's start saturates there
@@ -217,7 +217,7 @@ def test_load_controller_reads_a_users_file_and_names_what_is_wrong(tmp_path):
         ValueError, match="no class Missing in .*pid_feedforward.py; .* defines: PIDFeedforward$"
     ):
         load_controller(f"{EXAMPLE}:Missing")
-    assert load_controller("wmrjax.robust:Robust") is w.Robust
+    assert load_controller("wmrjax.control.robust:Robust") is w.Robust
 
 
 def test_a_controller_whose_output_does_not_fit_its_state_is_named():

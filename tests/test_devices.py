@@ -10,7 +10,7 @@ import pytest
 
 _SCRIPT = """
 import json, jax
-from wmrjax.devices import configure_cpu
+from wmrjax._infra.devices import configure_cpu
 configure_cpu(host_devices={devices}, whole_loops=False)  # whole loops compile slowly
 jax.config.update("jax_enable_x64", True)
 import wmrjax as w
@@ -50,7 +50,7 @@ def test_sharded_batch_equals_unsharded():
 def test_configure_cpu_refuses_after_backend_start():
     import jax
 
-    from wmrjax.devices import configure_cpu
+    from wmrjax._infra.devices import configure_cpu
 
     jax.devices()
     with pytest.raises(RuntimeError, match="before JAX creates its backends"):

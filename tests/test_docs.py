@@ -40,9 +40,9 @@ def test_inner_gains_sign_is_stated_once_and_referred_to():
     for name in (
         "docs/extending.md",
         "docs/examples/pid_feedforward.py",
-        "wmrjax/stiffness.py",
-        "wmrjax/robust.py",
-        "wmrjax/feedback_linearization.py",
+        "wmrjax/sim/stiffness.py",
+        "wmrjax/control/robust.py",
+        "wmrjax/control/feedback_linearization.py",
     ):
         text = (root / name).read_text()
         assert "∂τ/∂s" not in text and "Controller.inner_gain" in text, name

@@ -8,15 +8,8 @@ import jax
 import numpy as np
 import pytest
 
-from wmrjax.export import (
-    FILE_NAMES,
-    FORMATS,
-    GAIN_UNITS,
-    export,
-    export_all,
-    load_exported,
-)
-from wmrjax.gains import Gains, gain_space
+from wmrjax.control.gains import Gains, gain_space
+from wmrjax.io.export import FILE_NAMES, FORMATS, GAIN_UNITS, export, export_all, load_exported
 
 yaml = pytest.importorskip("yaml")
 

@@ -91,7 +91,7 @@ def test_paper_layers_give_finite_gradients_that_differ_from_the_smooth_ones():
 
 
 def test_heading_derivatives_are_exact_under_every_transformation():
-    from wmrjax.plant import heading
+    from wmrjax.model.kinematics import heading
 
     def combo(theta, anchor):
         cos, sin = heading(theta, anchor)

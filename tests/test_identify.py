@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from wmrjax import Gains, PaperPlant, figure_eight, paper_scenario, simulate
-from wmrjax.identify import (
+from wmrjax.identification.identify import (
     DYNAMICS,
     Windows,
     _covariance,
@@ -23,7 +23,7 @@ from wmrjax.identify import (
     replay,
     verdict,
 )
-from wmrjax.logs import LogNoise, log_from_trajectory
+from wmrjax.io.logs import LogNoise, log_from_trajectory
 
 
 def _guess():

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 
 from wmrjax import Gains, figure_eight, paper_scenario, simulate, with_knots
-from wmrjax.identify import (
+from wmrjax.identification.identify import (
     Prediction,
     guess_scenario,
     identify,
     load_identified,
     verdict,
 )
-from wmrjax.logs import LogNoise, RobotLog, log_from_trajectory
-from wmrjax.scenario_file import scenario_to_dict
+from wmrjax.io.logs import LogNoise, RobotLog, log_from_trajectory
+from wmrjax.io.scenario_file import scenario_to_dict
 
 
 def judged(**changes):
@@ -237,7 +237,7 @@ def test_the_experiment_reports_each_verdict(tmp_path, capsys):
 def test_an_entry_a_hair_inside_its_box_is_on_it():
     """The solver's active set misses m_G = 0.100006 kg on a box from 0.1 kg (search
     coordinates: its log); within BOX_TOLERANCE of the box width counts as on it."""
-    from wmrjax.identify import _near_bound
+    from wmrjax.identification.identify import _near_bound
 
     low, high = np.array([np.log(0.1), -np.inf, -np.inf]), np.array([np.log(100.0), np.inf, 5.0])
     theta = np.array([np.log(0.100006), 0.0, 5.0])

@@ -2,7 +2,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from wmrjax.integrators import rk4
+from wmrjax.sim.integrators import rk4
 
 
 def _oscillator(t, y, args):

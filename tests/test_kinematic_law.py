@@ -7,17 +7,17 @@ import pytest
 
 import wmrjax as w
 from tuning.evaluation import named_scenarios
-from wmrjax.divergence import health
-from wmrjax.kinematic_law import (
+from wmrjax.control.kinematic_law import (
     adaptation_weight,
     braked_part,
     target_in_body,
     tracking_error,
     velocity_command,
 )
-from wmrjax.layers import LAYERS
-from wmrjax.plant import heading, pose_rate
-from wmrjax.signals import TargetState, signals_at
+from wmrjax.control.layers import LAYERS
+from wmrjax.model.kinematics import heading, pose_rate
+from wmrjax.model.signals import TargetState, signals_at
+from wmrjax.sim.divergence import health
 
 GAINS = w.Gains.paper()._replace(lam=jnp.array([2.0, 3.0]))  # distinct entries: Λ is no scalar
 MODEL = w.RobotParams()

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import wmrjax as w
-from wmrjax import lagrangian
-from wmrjax.integrators import rk4
-from wmrjax.robot import coriolis_force, mass_matrix, slip_coupling_entries
-from wmrjax.signals import signals_at
+from wmrjax.model import lagrangian
+from wmrjax.model.robot import coriolis_force, mass_matrix, slip_coupling_entries
+from wmrjax.model.signals import signals_at
+from wmrjax.sim.integrators import rk4
 
 
 def _random_states(n=5):

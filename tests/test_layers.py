@@ -2,13 +2,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from wmrjax.layers import (
-    dead_zone_rate,
-    layer_direction,
-    paper_direction,
-    paper_rate,
-    safe_norm,
-)
+from wmrjax._infra.numerics import safe_norm
+from wmrjax.control.layers import dead_zone_rate, layer_direction, paper_direction, paper_rate
 
 
 def test_layer_direction_limits():

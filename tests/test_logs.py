@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import wmrjax as w
-from wmrjax.logs import (
+from wmrjax.io.logs import (
     CSV_COLUMNS,
     LogNoise,
     RobotLog,
@@ -199,7 +199,7 @@ def test_bag_joint_states_interpolated_onto_pose_stamps(tmp_path):
     from rosbags.rosbag2 import Writer
     from rosbags.typesys import Stores, get_typestore
 
-    from wmrjax.logs import _header
+    from wmrjax.io.logs import _header
 
     store = get_typestore(Stores.ROS2_HUMBLE)
     types, path = store.types, tmp_path / "bag"

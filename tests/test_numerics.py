@@ -8,8 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from wmrjax._numerics import all_finite, finite_or_none, worst_index
-from wmrjax.devices import chunk_size, map_chunks, padded
+from wmrjax._infra.devices import chunk_size, map_chunks, padded
+from wmrjax._infra.numerics import all_finite, finite_or_none, worst_index
 
 NAN, INF = math.nan, math.inf
 

@@ -24,7 +24,7 @@ from tuning.objective import (
     scenario_scores,
     worse_penalty,
 )
-from wmrjax.stiffness import RK4_REAL_LIMIT
+from wmrjax.sim.stiffness import RK4_REAL_LIMIT
 
 T, DT = 2.0, 1e-3
 COST = w.CostConfig(error_start=0.5, settle=1.0)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import wmrjax as w
-from wmrjax.scenario import slip_at, target_at
+from wmrjax.model.scenario import slip_at, target_at
 
 
 def test_figure_eight_crosses_its_center_twice_a_lap():

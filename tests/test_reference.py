@@ -8,9 +8,9 @@ from scipy.integrate import solve_ivp
 
 import wmrjax as w
 from experiments import numpy_model
-from wmrjax.control import AdaptiveGains
-from wmrjax.rollout import LoopState, closed_loop
-from wmrjax.signals import signals_at
+from wmrjax.control.robust import AdaptiveGains
+from wmrjax.model.signals import signals_at
+from wmrjax.sim.rollout import LoopState, closed_loop
 
 
 def _smooth_scenario():

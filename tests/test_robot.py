@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from wmrjax import RobotParams, coriolis_matrix, mass_matrix
-from wmrjax.robot import coriolis_force, mass_solve, slip_coupling_entries
+from wmrjax.model.robot import coriolis_force, mass_solve, slip_coupling_entries
 
 
 def test_mass_matrix_table1_by_hand():

@@ -8,10 +8,10 @@ import pytest
 from tuning.config import TuneConfig
 from tuning.identify import main as identify_main
 from wmrjax import Gains, figure_eight, paper_scenario, simulate
-from wmrjax.export import load_exported
-from wmrjax.identify import guess_scenario, load_identified
-from wmrjax.logs import log_from_trajectory, write_bag, write_csv
-from wmrjax.scenario_file import save_scenario
+from wmrjax.identification.identify import guess_scenario, load_identified
+from wmrjax.io.export import load_exported
+from wmrjax.io.logs import log_from_trajectory, write_bag, write_csv
+from wmrjax.io.scenario_file import save_scenario
 
 
 @pytest.fixture(scope="module")
@@ -198,7 +198,7 @@ def test_the_tuner_tunes_for_an_identified_scenario_and_exports(tmp_path):
 
 
 def _scenario_dict():
-    from wmrjax.scenario_file import scenario_to_dict
+    from wmrjax.io.scenario_file import scenario_to_dict
 
     return scenario_to_dict(paper_scenario())
 

@@ -27,7 +27,7 @@ from tuning.objective import (
     scenario_scores,
 )
 from wmrjax import CostConfig, Gains, SampleRanges, gain_space, sample_scenarios
-from wmrjax.scenario import slip_at
+from wmrjax.model.scenario import slip_at
 
 TINY = [  # a run of seconds: 2 scenarios a step, 2.5 s rollouts
     *("--batch-size", "2", "--pool-size", "4", "--heldout-size", "1"),

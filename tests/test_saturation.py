@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 
 import wmrjax as w
-from wmrjax.kinematic_law import (
+from wmrjax.control.kinematic_law import (
     adaptation_weight,
     bounded_feedback,
     braking_speed,
     velocity_command,
     velocity_command_and_rate,
 )
-from wmrjax.plant import heading, pose_rate
-from wmrjax.saturation import SATURATIONS
-from wmrjax.signals import TargetState, signals_at
+from wmrjax.control.saturation import SATURATIONS
+from wmrjax.model.kinematics import heading, pose_rate
+from wmrjax.model.signals import TargetState, signals_at
 
 
 @pytest.mark.parametrize("name", sorted(SATURATIONS))

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from wmrjax import SampleRanges, paper_scenario, sample_scenarios, scenario_at, stack_scenarios
-from wmrjax.robot import INERTIAL_FIELDS
-from wmrjax.scenario import sinusoid_at, slip_at, target_at
+from wmrjax.model.robot import INERTIAL_FIELDS
+from wmrjax.model.scenario import sinusoid_at, slip_at, target_at
 
 
 def test_paper_scenario_is_section_4():

@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from wmrjax import paper_scenario, with_knots
-from wmrjax.scenario_file import load_scenario, save_scenario, scenario_from_dict, scenario_to_dict
+from wmrjax.io.scenario_file import (
+    load_scenario,
+    save_scenario,
+    scenario_from_dict,
+    scenario_to_dict,
+)
 
 
 def _same(a, b) -> bool:

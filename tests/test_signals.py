@@ -5,11 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 
 import wmrjax as w
-from wmrjax.fusion import materialize
-from wmrjax.integrators import rk4
-from wmrjax.rollout import BLOCK_STEPS
-from wmrjax.scenario import sinusoid_at, slip_at, target_at
-from wmrjax.signals import clock, phases_at, rk4_nodes
+from wmrjax._infra.fusion import materialize
+from wmrjax.model.scenario import sinusoid_at, slip_at, target_at
+from wmrjax.model.signals import clock, phases_at, rk4_nodes
+from wmrjax.sim.integrators import rk4
+from wmrjax.sim.rollout import BLOCK_STEPS
 
 
 def test_signals_at_matches_the_scenario_functions():

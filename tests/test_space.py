@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import wmrjax as w
-from wmrjax.identify import draws_around
-from wmrjax.space import DOMAINS
+from wmrjax.identification.identify import draws_around
+from wmrjax.params.space import DOMAINS
 
 
 class Mixed(NamedTuple):

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import wmrjax as w
-from wmrjax.control import AdaptiveGains
-from wmrjax.robot import mass_matrix
-from wmrjax.stiffness import RK4_REAL_LIMIT, step_stiffness
+from wmrjax.control.robust import AdaptiveGains
+from wmrjax.model.robot import mass_matrix
+from wmrjax.sim.stiffness import RK4_REAL_LIMIT, step_stiffness
 
 DT = 1e-3
 

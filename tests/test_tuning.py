@@ -184,10 +184,10 @@ def test_forward_and_reverse_gradients_agree():
 
 
 def test_the_cli_choices_are_the_librarys():
-    from wmrjax.kinematic_law import KINEMATIC_LAWS
-    from wmrjax.plants import PLANTS
-    from wmrjax.robust import ADAPTATIONS
-    from wmrjax.saturation import SATURATIONS
+    from wmrjax.control.kinematic_law import KINEMATIC_LAWS
+    from wmrjax.control.robust import ADAPTATIONS
+    from wmrjax.control.saturation import SATURATIONS
+    from wmrjax.model.plants import PLANTS
 
     parser = optimize.build_parser()
     library = {

@@ -189,7 +189,7 @@ def test_a_failed_step_after_the_run_loses_nothing_and_exits_5(tmp_path, monkeyp
 
 
 def test_a_failed_identification_is_refused_unless_accepted(tmp_path, capsys):
-    from wmrjax.scenario_file import scenario_to_dict
+    from wmrjax.io.scenario_file import scenario_to_dict
 
     failed = {
         "scenario": scenario_to_dict(w.paper_scenario()),

@@ -9,11 +9,11 @@ import optax
 import pytest
 
 from wmrjax import CostConfig, Gains, ParamSpace, Robust, paper_scenario, rollout, with_knots
-from wmrjax.scenario import slip_at
-from wmrjax.scenario_space import SLIP_BOX, SPACES, ScenarioSpace, knot_box, paper_box
-from wmrjax.space import Real
-from wmrjax.validation import check_scenario
-from wmrjax.worst_case import (
+from wmrjax.model.checks import check_scenario
+from wmrjax.model.scenario import slip_at
+from wmrjax.params.space import Real
+from wmrjax.search.scenario_space import SLIP_BOX, SPACES, ScenarioSpace, knot_box, paper_box
+from wmrjax.search.worst_case import (
     Attack,
     SearchResult,
     ascent_step,

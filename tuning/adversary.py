@@ -3,7 +3,7 @@ slips moved toward its worst case for the current gains, then the gains descend 
 
 Every training scenario of the pool keeps an adversarial point θ_adv in a
 `ScenarioSpace` over its slips: the box of `python -m experiments.worst_case`
-(`wmrjax.scenario_space.SLIP_BOX`) widened to hold every slip of the training
+(`wmrjax.search.scenario_space.SLIP_BOX`) widened to hold every slip of the training
 distribution (`covering_box`), so that an attack starts at the drawn scenario
 itself. A training step first takes `steps` projected signed-gradient ascent
 steps (PGD) on each batch scenario's robustness score, warm-started
@@ -37,8 +37,8 @@ from tuning.objective import (
     scenario_scores,
 )
 from wmrjax import Real, SampleRanges, Scenario, scenario_at
-from wmrjax.scenario_space import SLIP_BOX, ScenarioSpace
-from wmrjax.worst_case import projected_ascent
+from wmrjax.search.scenario_space import SLIP_BOX, ScenarioSpace
+from wmrjax.search.worst_case import projected_ascent
 
 
 class Adversary(NamedTuple):
@@ -91,7 +91,7 @@ def attacked(adversary: Adversary, points: Array, scenarios: Scenario) -> Scenar
 
 def attack(theta: Array, batch: Batch, points: Array, objective: Objective, adversary: Adversary):
     """points moved `adversary.steps` PGD steps up each scenario's robustness score
-    (`robust_weights`) at gains θ: `wmrjax.worst_case.projected_ascent` with signed
+    (`robust_weights`) at gains θ: `wmrjax.search.worst_case.projected_ascent` with signed
     steps of `step_size` × each entry's box width."""
     params = objective.space.to_params(jax.lax.stop_gradient(theta))
     low, high = adversary.space.box()

@@ -13,12 +13,12 @@ import types
 import typing
 
 from tuning.objective import STIFFNESS_UNDER_LIMIT, Weights
-from wmrjax.export import FORMATS
-from wmrjax.kinematic_law import KINEMATIC_LAWS
-from wmrjax.plants import PLANTS
-from wmrjax.robust import ADAPTATIONS
-from wmrjax.saturation import SATURATIONS
-from wmrjax.scenario import SampleRanges
+from wmrjax.control.kinematic_law import KINEMATIC_LAWS
+from wmrjax.control.robust import ADAPTATIONS
+from wmrjax.control.saturation import SATURATIONS
+from wmrjax.io.export import FORMATS
+from wmrjax.model.plants import PLANTS
+from wmrjax.model.scenario import SampleRanges
 
 VERSION = 2  # of config.json; 1: the files from before it had one
 OBJECT = "object:"  # config.json's prefix of an object given to tune() that has no name
@@ -155,7 +155,7 @@ class TuneConfig:
     )
     scenario: str | None = option(
         None,
-        "tune for one scenario: a JSON scenario file (wmrjax.scenario_file) or the "
+        "tune for one scenario: a JSON scenario file (wmrjax.io.scenario_file) or the "
         "identified.json of python -m tuning.identify; the training pool and the held-out "
         "draws are drawn around it, each identified leaf spread by --scenario-spread × its "
         "standard error, and the held-out set is it and those draws, in place of the "
@@ -175,7 +175,7 @@ class TuneConfig:
         None,
         "also write the returned gains in these comma-separated formats: json, yaml, ros2 "
         "(gains.yaml, gains_ros2.yaml: a ROS 2 parameter file with units in comments; "
-        "wmrjax.export)",
+        "wmrjax.io.export)",
         default_text="gains.json only",
         metavar="FORMATS",
     )
@@ -195,26 +195,26 @@ class TuneConfig:
         None,
         "the robust controller's adaptive laws: the paper's; conditional: frozen while the "
         "torque saturates (anti-windup); bounded: conditional, and the outer loop's feedback "
-        "bounded to a braking speed of the model (wmrjax.robust)",
+        "bounded to a braking speed of the model (wmrjax.control.robust)",
         choices=ADAPTATIONS,
     )
     kinematic_law: str | None = option(
         None,
         "the outer law: the paper's (15), with h singular where the target is on the axle "
         "line; point: h at the set point, which steers the velocity of P and is never "
-        "singular (wmrjax.kinematic_law)",
+        "singular (wmrjax.control.kinematic_law)",
         choices=KINEMATIC_LAWS,
     )
     saturation: str = option(
         "hard",
         "how the torque limit clips: exactly, or smoothly so that gradients pass saturated "
-        "stretches (wmrjax.saturation)",
+        "stretches (wmrjax.control.saturation)",
         choices=tuple(SATURATIONS),
     )
     plant: str = option(
         "paper",
         "the robot's dynamics in training and evaluation: the paper's (12), or derived from "
-        "the kinetic energy (wmrjax.lagrangian)",
+        "the kinetic energy (wmrjax.model.lagrangian)",
         choices=tuple(PLANTS),
     )
     fixed_batch: bool = option(
@@ -235,7 +235,7 @@ class TuneConfig:
     bounds: bool = option(
         True,
         "do not clip the parameters into the box of the controller's space() (for the robust "
-        "controller wmrjax.gains.BOUNDS)",
+        "controller wmrjax.control.gains.BOUNDS)",
         flag="--no-bounds",
     )
     eval_every: int = option(5, "held-out evaluation every k iterations")
@@ -252,7 +252,7 @@ class TuneConfig:
     float32: bool = option(False, "run in float32 instead of float64")
     plots: bool = option(True, "skip the PNG plots", flag="--no-plots")
     compile_cache: bool = option(
-        True, "compiled code kept on disk (wmrjax.compile_cache)", cli=False
+        True, "compiled code kept on disk (wmrjax._infra.compile_cache)", cli=False
     )
     out: str | None = option(
         None,

@@ -21,7 +21,7 @@ from wmrjax import (
     slip_window,
     stack_scenarios,
 )
-from wmrjax._numerics import worst_index
+from wmrjax._infra.numerics import worst_index
 
 # what users measure, each a field of the report; see `user_metrics` for the windows
 METRICS = (

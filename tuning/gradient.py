@@ -9,7 +9,7 @@ from jax import Array
 from tuning.adversary import Adversary, attack, robust_loss
 from tuning.objective import Objective, batch_loss
 from tuning.tuner import Method, StepInfo
-from wmrjax.devices import replicate
+from wmrjax._infra.devices import replicate
 
 
 def make_optimizer(

@@ -42,8 +42,8 @@ from tuning.cli import (
     warn,
 )
 from tuning.outputs import write_json
-from wmrjax.compile_cache import add_compile_cache_flag, enable_compile_cache
-from wmrjax.identify import (
+from wmrjax._infra.compile_cache import add_compile_cache_flag, enable_compile_cache
+from wmrjax.identification.identify import (
     DEFAULT_LEAVES,
     KNOT_LEAVES,
     STATE,
@@ -55,9 +55,9 @@ from wmrjax.identify import (
     knotted,
     verdict,
 )
-from wmrjax.logs import LogNoise, RobotLog, read_bag, read_csv
-from wmrjax.plants import PLANTS
-from wmrjax.scenario_file import load_scenario
+from wmrjax.io.logs import LogNoise, RobotLog, read_bag, read_csv
+from wmrjax.io.scenario_file import load_scenario
+from wmrjax.model.plants import PLANTS
 
 WRITES = ("identified.json", "identification.png")  # what a run writes to --out
 LOG_HELP = """\
@@ -92,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--base",
         metavar="FILE",
-        help="the scenario before identification, a JSON file (wmrjax.scenario_file); "
+        help="the scenario before identification, a JSON file (wmrjax.io.scenario_file); "
         "its fitted leaves are the starting point (default: the paper's robot and target, "
         "no slip or disturbance known)",
     )

@@ -33,8 +33,8 @@ from wmrjax import (
     Scenario,
     rollout_batch,
 )
-from wmrjax.layers import safe_sqrt
-from wmrjax.stiffness import RK4_REAL_LIMIT
+from wmrjax._infra.numerics import safe_sqrt
+from wmrjax.sim.stiffness import RK4_REAL_LIMIT
 
 
 class RolloutSettings(NamedTuple):

@@ -42,9 +42,9 @@ from tuning.cli import (
     params_from_flag,
 )
 from tuning.config import LIMIT_DEPENDENT, TuneConfig, flag
-from wmrjax.compile_cache import add_compile_cache_flag, enable_compile_cache
-from wmrjax.devices import configure_cpu
-from wmrjax.scenario import SampleRanges
+from wmrjax._infra.compile_cache import add_compile_cache_flag, enable_compile_cache
+from wmrjax._infra.devices import configure_cpu
+from wmrjax.model.scenario import SampleRanges
 
 EPILOG = (
     """\
@@ -59,7 +59,7 @@ files written to --out:
                            gains_cmaes.json as well with --method both; after a
                            fallback (below) gains_final.json: the tuner's own final ones
   gains.yaml, gains_ros2.yaml   with --export yaml,ros2: the returned gains as YAML and as a
-                           ROS 2 parameter file, units in comments (wmrjax.export);
+                           ROS 2 parameter file, units in comments (wmrjax.io.export);
                            written after result.json and history.csv, as the plots are
   checkpoint_<method>.pkl  the optimiser state, every --checkpoint-every iterations
   loss_curves.png, paper_tracking_<method>.png, metric_changes_<method>.png   unless --no-plots

@@ -13,17 +13,17 @@ import dataclasses
 import jax
 
 from tuning.config import OBJECT, TuneConfig, flag
-from wmrjax.control import Controller
-from wmrjax.costs import CostConfig
-from wmrjax.export import check_exportable
-from wmrjax.identify import failure_causes, load_identified
-from wmrjax.plants import PLANTS
+from wmrjax._infra.validation import check_component
+from wmrjax.control.protocol import Controller
+from wmrjax.control.saturation import SATURATIONS
+from wmrjax.identification.identify import failure_causes, load_identified
+from wmrjax.io.export import check_exportable
+from wmrjax.model.plants import PLANTS
+from wmrjax.model.scenario import paper_scenario
+from wmrjax.params.space import ParamSpace, load_json
 from wmrjax.registry import CONTROLLERS, build_controller
-from wmrjax.rollout import rollout
-from wmrjax.saturation import SATURATIONS
-from wmrjax.scenario import paper_scenario
-from wmrjax.space import ParamSpace, load_json
-from wmrjax.validation import check_component
+from wmrjax.sim.costs import CostConfig
+from wmrjax.sim.rollout import rollout
 
 CONTROLLER_SETTINGS = ("adaptation", "kinematic_law")  # settings that are controller fields
 

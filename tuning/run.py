@@ -63,11 +63,11 @@ from wmrjax import (
     stack_scenarios,
     torque_limited,
 )
-from wmrjax.devices import replicate
-from wmrjax.export import export_all
-from wmrjax.identify import draws_around, load_identified
-from wmrjax.plants import PLANTS, Plant
-from wmrjax.saturation import SATURATIONS, Saturation
+from wmrjax._infra.devices import replicate
+from wmrjax.control.saturation import SATURATIONS, Saturation
+from wmrjax.identification.identify import draws_around, load_identified
+from wmrjax.io.export import export_all
+from wmrjax.model.plants import PLANTS, Plant
 
 DT_CHECK_TOLERANCE = 0.02  # relative change of an average metric at dt/4 that flags an artefact
 REACH_TOLERANCE = 0.02  # the comparison also times "within 2 % of the other's best"
@@ -236,8 +236,8 @@ def scenario_sets(
 ) -> tuple[list[str], Scenario, Scenario]:
     """(held-out names, held-out batch, training pool) of a config, torque-limited as it
     says: drawn from `ranges` (the config's), the held-out set after the named scenarios; or, with
-    --scenario, drawn around that scenario (`wmrjax.identify.draws_around`), the held-out
-    set after it."""
+    --scenario, drawn around that scenario
+    (`wmrjax.identification.identify.draws_around`), the held-out set after it."""
     pool_key, heldout_key = jax.random.PRNGKey(config.seed), jax.random.PRNGKey(heldout_seed)
     if config.scenario is None:
         names, heldout = heldout_set(heldout_seed, config.heldout_size, ranges)

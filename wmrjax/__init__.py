@@ -1,32 +1,19 @@
 """wmrjax: a differentiable JAX simulator and gain tuner for slipping wheeled robots."""
 
-from wmrjax.compile_cache import enable_compile_cache
-from wmrjax.control import AdaptiveGains, Controller, ControlOutput
-from wmrjax.costs import CostConfig, Costs
-from wmrjax.divergence import DivergenceLimits, Reason
-from wmrjax.feedback_linearization import FeedbackLinearization
-from wmrjax.gains import Gains, gain_space
-from wmrjax.identify import Identification, Verdict, identify, verdict
-from wmrjax.logs import LogNoise, RobotLog, log_from_trajectory, read_bag, read_csv
-from wmrjax.metrics import Metrics, trajectory_metrics
-from wmrjax.plant import plant_rates
-from wmrjax.plants import LagrangianPlant, PaperPlant, Plant, plant_derivative
-from wmrjax.presets import figure_eight, heavier_robot, slip_window, torque_limited
-from wmrjax.registry import build_controller, register_controller
-from wmrjax.robot import RobotParams, coriolis_matrix, mass_matrix
-from wmrjax.robust import Robust
-from wmrjax.rollout import (
-    SaveAt,
-    Trajectory,
-    rollout,
-    rollout_batch,
-    simulate,
-    simulate_batch,
-    tracking_cost,
-    tracking_cost_batch,
-)
-from wmrjax.saturation import HardSaturation, Saturation, SmoothSaturation
-from wmrjax.scenario import (
+from wmrjax._infra.compile_cache import enable_compile_cache
+from wmrjax.control.feedback_linearization import FeedbackLinearization
+from wmrjax.control.gains import Gains, gain_space
+from wmrjax.control.protocol import Controller, ControlOutput
+from wmrjax.control.robust import AdaptiveGains, Robust
+from wmrjax.control.saturation import HardSaturation, Saturation, SmoothSaturation
+from wmrjax.identification.identify import Identification, Verdict, identify, verdict
+from wmrjax.io.logs import LogNoise, RobotLog, log_from_trajectory, read_bag, read_csv
+from wmrjax.io.scenario_file import load_scenario, save_scenario
+from wmrjax.model.paper_plant import plant_rates
+from wmrjax.model.plants import LagrangianPlant, PaperPlant, Plant, plant_derivative
+from wmrjax.model.presets import figure_eight, heavier_robot, slip_window, torque_limited
+from wmrjax.model.robot import RobotParams, coriolis_matrix, mass_matrix
+from wmrjax.model.scenario import (
     SampleRanges,
     Scenario,
     Sinusoid,
@@ -39,10 +26,16 @@ from wmrjax.scenario import (
     stack_scenarios,
     with_knots,
 )
-from wmrjax.scenario_file import load_scenario, save_scenario
-from wmrjax.scenario_space import ScenarioSpace
-from wmrjax.signals import Signals, TargetState, signals_at
-from wmrjax.space import ParamSpace, Positive, Real
+from wmrjax.model.signals import Signals, TargetState, signals_at
+from wmrjax.params.space import ParamSpace, Positive, Real
+from wmrjax.registry import build_controller, register_controller
+from wmrjax.search.scenario_space import ScenarioSpace
+from wmrjax.shorthands import simulate, simulate_batch, tracking_cost, tracking_cost_batch
+from wmrjax.sim.costs import CostConfig, Costs
+from wmrjax.sim.divergence import DivergenceLimits, Reason
+from wmrjax.sim.metrics import Metrics, trajectory_metrics
+from wmrjax.sim.rollout import SaveAt, Trajectory, rollout, rollout_batch
+from wmrjax.sim.settings import Settings
 
 __all__ = [
     "AdaptiveGains",
@@ -70,6 +63,7 @@ __all__ = [
     "SampleRanges",
     "Saturation",
     "SaveAt",
+    "Settings",
     "Scenario",
     "ScenarioSpace",
     "Signals",

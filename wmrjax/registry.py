@@ -14,12 +14,12 @@ import importlib.util
 import sys
 from pathlib import Path
 
-from wmrjax.control import Controller
-from wmrjax.feedback_linearization import FeedbackLinearization
-from wmrjax.plants import PLANTS
-from wmrjax.robust import Robust
-from wmrjax.saturation import SATURATIONS
-from wmrjax.validation import check_option
+from wmrjax._infra.validation import check_option
+from wmrjax.control.feedback_linearization import FeedbackLinearization
+from wmrjax.control.protocol import Controller
+from wmrjax.control.robust import Robust
+from wmrjax.control.saturation import SATURATIONS
+from wmrjax.model.plants import PLANTS
 
 CONTROLLERS: dict[str, type[Controller]] = {"robust": Robust, "fl": FeedbackLinearization}
 CONTROLLER_OPTIONS = ("layers", "adaptation", "kinematic_law")  # the options a name can take

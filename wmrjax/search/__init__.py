@@ -1,0 +1,1 @@
+"""Searches over scenarios: scenario spaces and the worst-case search."""

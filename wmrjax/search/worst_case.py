@@ -1,0 +1,251 @@
+"""Worst-case search: the scenarios of a `ScenarioSpace` that break a fixed controller.
+
+Three searches over the same box and the same attack, counted in rollouts:
+projected gradient ascent with restarts (vmapped over the restarts), uniform
+random search, and CMA-ES. An `Attack` scores a rollout by one user-facing
+objective (`OBJECTIVES`): its `value` (the metric; +inf for a diverged rollout,
+the worst there is) and a differentiable `surrogate` that the gradient ascends
+(the metric plus a charge per second at the |ζ1| barrier or lost to divergence,
+so that the ascent is drawn across the edge of divergence rather than stopped
+by it). "Diverges" is no objective of its own: every search also reports when it
+first found a divergence (a value of +inf).
+"""
+
+import time
+from typing import NamedTuple
+
+import cma
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from jax import Array
+
+from wmrjax._infra.devices import map_chunks
+from wmrjax._infra.numerics import worst_index
+from wmrjax.control.protocol import Controller
+from wmrjax.control.saturation import HardSaturation, Saturation
+from wmrjax.model.plants import PaperPlant, Plant
+from wmrjax.search.scenario_space import ScenarioSpace
+from wmrjax.sim.costs import CostConfig, Costs
+from wmrjax.sim.rollout import rollout_batch
+
+# objective: (the Costs field it reads, the surrogate's charge per second at the barrier
+# or lost to divergence, in the field's units per s: the worst of a healthy second)
+OBJECTIVES = {
+    "ise": ("error", 400.0),  # m²·s, ∫‖e‖²dt from CostConfig.error_start (ISE₃ from 3 s)
+    "max_error": ("max_error_settled", 20.0),  # m, max ‖e‖ from CostConfig.settle
+    "peak_torque": ("peak_torque", 1000.0),  # N·m, max |τ_R|, |τ_L|
+}
+
+
+class Attack(NamedTuple):
+    """What a search maximises: `objective` of the rollouts of a fixed controller.
+
+    Fields: objective (a key of `OBJECTIVES`); controller and params, the controller
+    attacked; plant and saturation; dt, t_final: s; cost: its error_start and settle
+    say where ISE and max ‖e‖ count from.
+    """
+
+    objective: str
+    controller: Controller
+    params: object
+    dt: float = 1e-3
+    t_final: float = 12.0
+    cost: CostConfig = CostConfig(error_start=3.0)
+    plant: Plant = PaperPlant()
+    saturation: Saturation = HardSaturation()
+
+
+def attack_scores(costs: Costs, attack: Attack) -> tuple[Array, Array]:
+    """(value, surrogate) of each rollout's `Costs`: value = the metric, +inf where it
+    diverged; surrogate = the metric (0 where undefined) + charge·(barrier + lost s)."""
+    if attack.objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {sorted(OBJECTIVES)}, got {attack.objective!r}")
+    field, charge = OBJECTIVES[attack.objective]
+    metric = getattr(costs, field)
+    defined = jnp.where(jnp.isfinite(metric), metric, 0.0)
+    surrogate = defined + charge * (costs.barrier + attack.t_final - costs.t_end)
+    value = jnp.where(costs.diverged, jnp.inf, metric)
+    return value, surrogate
+
+
+def _costs(attack: Attack, space: ScenarioSpace, thetas: Array) -> Costs:
+    scenarios = jax.vmap(space.scenario)(thetas)
+    return rollout_batch(
+        attack.controller,
+        attack.params,
+        scenarios,
+        plant=attack.plant,
+        saturation=attack.saturation,
+        dt=attack.dt,
+        t_final=attack.t_final,
+        cost=attack.cost,
+    )
+
+
+def evaluator(attack: Attack, space: ScenarioSpace):
+    """thetas (n, size) -> (value (n,), diverged (n,)), jitted."""
+
+    @jax.jit
+    def evaluate(thetas):
+        costs = _costs(attack, space, thetas)
+        return attack_scores(costs, attack)[0], costs.diverged
+
+    return evaluate
+
+
+def projected_ascent(score, optimizer, project):
+    """One projected step up `score`: (theta, opt_state) -> (theta, opt_state, aux).
+
+    score: theta -> (a scalar to raise, aux), differentiated in reverse mode; a
+    non-finite entry of its gradient (NaN, ±inf) is taken as 0, so that it moves
+    nothing. optimizer: an optax transformation, given the negated gradient (optax
+    descends); project: theta -> theta in the box (`ParamSpace.project`). aux is that
+    at the theta before the step.
+    """
+
+    def step(theta, opt_state):
+        (_, aux), grad = jax.value_and_grad(score, has_aux=True)(theta)
+        grad = jnp.where(jnp.isfinite(grad), grad, 0.0)
+        updates, opt_state = optimizer.update(-grad, opt_state, theta)
+        return project(optax.apply_updates(theta, updates)), opt_state, aux
+
+    return step
+
+
+def ascent_step(attack: Attack, space: ScenarioSpace, optimizer):
+    """(thetas, opt_state) -> (thetas, opt_state, value, diverged): one projected step
+    up the surrogate (`projected_ascent`), each row of thetas (n, size) its own
+    restart; value and diverged are those at the thetas before the step. Jitted."""
+
+    def total(thetas):
+        costs = _costs(attack, space, thetas)
+        value, surrogate = attack_scores(costs, attack)
+        return jnp.sum(surrogate), (value, costs.diverged)
+
+    ascend = projected_ascent(total, optimizer, space.project)
+
+    @jax.jit
+    def step(thetas, opt_state):
+        thetas, opt_state, (value, diverged) = ascend(thetas, opt_state)
+        return thetas, opt_state, value, diverged
+
+    return step
+
+
+class SearchResult(NamedTuple):
+    """A search's rollouts in the order it ran them.
+
+    Attributes:
+        values: (n,) the attack's value of each rollout (+inf: diverged).
+        diverged: (n,) bool.
+        rollouts: (n,) the rollouts spent when each was known (a value-and-gradient
+            counts as `cost_ratio` rollouts).
+        thetas: (n, size) the points.
+        wall_s: s, the search's wall time, compilation excluded.
+    """
+
+    values: np.ndarray
+    diverged: np.ndarray
+    rollouts: np.ndarray
+    thetas: np.ndarray
+    wall_s: float
+
+    def worst(self) -> int:
+        """Index of the worst point found: a divergence if any, else the largest value
+        (`wmrjax._infra.numerics.worst_index`: a NaN is skipped; 0 if every value is NaN)."""
+        index = worst_index(np.where(self.diverged, np.inf, self.values))
+        return 0 if index is None else index
+
+    def rollouts_to(self, threshold: float) -> float | None:
+        """Rollouts spent when a value first reached threshold (inf: any divergence);
+        None if none did."""
+        hit = np.nonzero(self.values >= threshold)[0]
+        return float(self.rollouts[hit[0]]) if hit.size else None
+
+
+def random_search(evaluate, space: ScenarioSpace, key: Array, budget: int, chunk: int = 256):
+    """`budget` points uniform in the box, evaluated at most `chunk` at a time, in chunks
+    of one size (`wmrjax._infra.devices.map_chunks`: `chunk_size(budget, chunk)` points, the
+    last padded), so that a jitted `evaluate` compiles once."""
+    thetas = np.asarray(space.sample(key, budget))
+    started = time.perf_counter()
+    values, diverged = map_chunks(evaluate, thetas, chunk)
+    rollouts = np.arange(1, budget + 1, dtype=float)
+    wall = time.perf_counter() - started
+    return SearchResult(values, diverged, rollouts, thetas, wall)
+
+
+def gradient_search(
+    step, optimizer, space: ScenarioSpace, key: Array, budget: float, restarts: int, cost_ratio
+):
+    """Projected Adam ascent from `restarts` uniform points, vmapped over them, until
+    `budget` rollouts are spent (a step costs restarts × cost_ratio)."""
+    thetas = space.sample(key, restarts)
+    opt_state = optimizer.init(thetas)
+    steps = max(1, int(budget // (restarts * cost_ratio)))
+    started, rows = time.perf_counter(), []
+    for k in range(steps):
+        before = np.asarray(thetas)
+        thetas, opt_state, value, diverged = step(thetas, opt_state)
+        rows.append((before, np.asarray(value), np.asarray(diverged), (k + 1) * cost_ratio))
+    wall = time.perf_counter() - started
+    return SearchResult(
+        values=np.concatenate([r[1] for r in rows]),
+        diverged=np.concatenate([r[2] for r in rows]),
+        rollouts=np.concatenate([np.full(restarts, r[3] * restarts) for r in rows]),
+        thetas=np.concatenate([r[0] for r in rows]),
+        wall_s=wall,
+    )
+
+
+def cmaes_search(
+    evaluate, space: ScenarioSpace, seed: int, budget: int, popsize: int = 16, sigma0=0.3
+):
+    """CMA-ES in the box scaled to [0, 1] per entry, from a uniform start, until `budget`
+    rollouts are spent; a diverged rollout ranks as the worst (+inf)."""
+    low, high = space.box()
+    rng = np.random.default_rng(seed)
+    options = {"bounds": [0.0, 1.0], "popsize": popsize, "seed": seed + 1, "verbose": -9}
+    es = cma.CMAEvolutionStrategy(rng.uniform(size=space.size), sigma0, options)
+    started, values, diverged, thetas = time.perf_counter(), [], [], []
+    while len(values) * popsize < budget:
+        units = np.asarray(es.ask())
+        theta = low + units * (high - low)
+        value, div = (np.asarray(x) for x in evaluate(jnp.asarray(theta)))
+        es.tell(list(units), list(-np.nan_to_num(value, posinf=1e300)))  # cma minimises
+        values.append(value)
+        diverged.append(div)
+        thetas.append(theta)
+    n = len(values) * popsize
+    return SearchResult(
+        values=np.concatenate(values),
+        diverged=np.concatenate(diverged),
+        rollouts=np.arange(1, n + 1, dtype=float),
+        thetas=np.concatenate(thetas),
+        wall_s=time.perf_counter() - started,
+    )
+
+
+def gradient_cost_ratio(evaluate, step, optimizer, space, key, restarts: int, repeats=3):
+    """Wall time of one ascent step over that of evaluating as many points, both compiled
+    here (a search then times no compilation): how many rollouts a value-and-gradient
+    costs."""
+    thetas = space.sample(key, restarts)
+    opt_state = optimizer.init(thetas)
+    jax.block_until_ready(evaluate(thetas))
+    # compiled twice: for the first step's inputs, and for the later steps' (their
+    # outputs, split over the devices)
+    thetas, opt_state, *_ = jax.block_until_ready(step(thetas, opt_state))
+    jax.block_until_ready(step(thetas, opt_state))
+
+    def best_of(fn):
+        times = []
+        for _ in range(repeats):
+            started = time.perf_counter()
+            jax.block_until_ready(fn())
+            times.append(time.perf_counter() - started)
+        return min(times)
+
+    return best_of(lambda: step(thetas, opt_state)) / best_of(lambda: evaluate(thetas))
