@@ -86,6 +86,7 @@ nav:
       - Worst case and certificates: worst_case.md
       - A real robot: robot.md
       - Performance: performance.md
+      - Architecture: architecture.md
   - API:
       - Model: api/model.md
       - Control: api/control.md

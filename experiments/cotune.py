@@ -7,7 +7,7 @@ The "real robot" is a scenario the tuner never sees: the Lagrangian plant, a tru
 outside the sinusoid family; seeded, --slip-seed), the paper's disturbance and target,
 and a controller model at 80 % of the nominal robot. It runs at --dt (default 0.25 ms,
 a converged step). Each deployment runs the current gains on it, logs the run at 100 Hz
-with `wmrjax.io.logs.LogNoise()` (1 cm, 0.01 rad, 1 %, 0.01 N·m), identifies it
+with `wmrjax.LogNoise()` (1 cm, 0.01 rad, 1 %, 0.01 N·m), identifies it
 (`wmrjax.identify`: m_G, I_G, I_W, a 21-knot slip profile on the same grid, the
 disturbance's bias and
 amplitude, with the Lagrangian plant as the model), and re-tunes from the deployed gains
@@ -68,7 +68,7 @@ def real_robot(seed: int):
     import jax.numpy as jnp
 
     from wmrjax import paper_scenario, with_knots
-    from wmrjax.identification.identify import guess_scenario
+    from wmrjax.identification.leaves import guess_scenario
 
     paper = paper_scenario()
     low = jax.random.uniform(jax.random.PRNGKey(seed), (KNOT_COUNT, 3), minval=-1.0, maxval=1.0)
@@ -100,7 +100,7 @@ def retune(scenario_file: Path, gains_file: Path | None, iterations: int, out: P
     from tuning.run import tune
     from wmrjax import Gains
 
-    config = TuneConfig(
+    config = TuneConfig.of(
         scenario=str(scenario_file),
         plant="lagrangian",
         iterations=iterations,
@@ -120,7 +120,8 @@ def retune(scenario_file: Path, gains_file: Path | None, iterations: int, out: P
 def identified(log, out: Path):
     """Identify the log into out/identified.json; returns (that file, the `Identification`)."""
     from tuning.outputs import write_json
-    from wmrjax.identification.identify import KNOT_LEAVES, guess_scenario, identify, knotted
+    from wmrjax.identification.identify import identify
+    from wmrjax.identification.leaves import KNOT_LEAVES, guess_scenario, knotted
     from wmrjax.model.plants import LagrangianPlant
 
     base = knotted(guess_scenario(), log, FIT_KNOTS, FIT_STEP)
@@ -179,8 +180,8 @@ def main(argv=None) -> dict:
     from tuning.run import tune
     from wmrjax import Gains, Robust
     from wmrjax.io.export import FORMATS, export_all
-    from wmrjax.io.logs import log_from_trajectory
     from wmrjax.io.scenario_file import save_scenario
+    from wmrjax.io.simulated_log import log_from_trajectory
 
     default = None
     if args.default_gains:
@@ -209,7 +210,7 @@ def main(argv=None) -> dict:
             bar.update()
         if default is None:
             bar.set_postfix_str("default tuner")
-            config = TuneConfig(plots=False, out=str(out / "default_tuner"))
+            config = TuneConfig.of(plots=False, out=str(out / "default_tuner"))
             tune(config, controller_of(config.checked()))
             default = Gains.load(out / "default_tuner" / "gains.json")
             bar.update()

@@ -76,22 +76,23 @@ def tuner_step(scenarios, t_final: float) -> dict[str, np.ndarray]:
     `scenarios` over t_final s, compiled as its update is (`tuning.gradient`)."""
     import jax.numpy as jnp
 
+    from tuning.assembly import objective_of
     from tuning.config import TuneConfig
     from tuning.gradient import loss_and_grad
     from tuning.objective import Batch, batch_costs, reference_settings
     from tuning.preflight import controller_of
-    from tuning.run import objective_of
     from wmrjax._infra.devices import replicate, whole
 
     config = TuneConfig(t_final=t_final, error_start=t_final / 2).checked()
     objective = objective_of(config, controller_of(config))
     space = objective.space
-    vector = space.to_vector(objective.settings.controller.default_params())
+    vector = space.to_vector(objective.controller.default_params())
     theta0 = replicate(jnp.clip(vector, *space.box()) if config.bounds else vector)
     params0 = space.to_params(theta0)
     settings = reference_settings(objective.settings)
-    reference = jax.jit(lambda sc: batch_costs(params0, sc, objective.cost, settings))(scenarios)
-    value_and_grad = jax.jit(loss_and_grad(objective, config.grad_mode))
+    controller = objective.controller
+    reference = jax.jit(lambda sc: batch_costs(params0, sc, controller, settings))(scenarios)
+    value_and_grad = jax.jit(loss_and_grad(objective, config.optimizer.grad_mode))
     (loss, _), gradient = value_and_grad(theta0, Batch(scenarios, reference))
     loss, gradient, theta0 = whole((loss, gradient, theta0))
     return {

@@ -5,14 +5,13 @@
 The true robot is 1.3× as heavy as the nominal model (every mass and inertia), under the
 paper's slips and disturbance, tracking the figure-eight target (`wmrjax.figure_eight`:
 turning excites B(v)) with Gains.paper() for 20 s at 1 ms. Each seed logs that run at
-100 Hz with `wmrjax.io.logs.LogNoise()` (1 cm, 0.01 rad, 1 % wheel speeds, torques to
+100 Hz with `wmrjax.LogNoise()` (1 cm, 0.01 rad, 1 % wheel speeds, torques to
 0.01 N·m) and identifies it from the model before identification (the nominal robot, no
-slip or disturbance known; `wmrjax.identification.identify.guess_scenario`). Reports per
-quantity the
-truth, the mean estimate and standard error, the largest relative error, and the seeds
+slip or disturbance known; `wmrjax.identification.leaves.guess_scenario`). Reports per
+quantity the truth, the mean estimate and standard error, the largest relative error, and the seeds
 whose ±1.96 standard errors cover the truth; and the RMS position error of 2 s open-loop
 predictions by the model before and after, and by the nominal robot given the true slips
-and disturbance; and each seed's verdict (`wmrjax.identification.identify.verdict`). Writes
+and disturbance; and each seed's verdict (`wmrjax.verdict`). Writes
 identification.json to --out.
 """
 
@@ -45,7 +44,7 @@ def truths(truth, base) -> dict[str, float]:
     base's, so the fitted I_G stands for I_G + 2 ΔI_D and I_W for I_W + r² Δm_W."""
     import numpy as np
 
-    from wmrjax.identification.identify import DYNAMICS, dynamics_of
+    from wmrjax.identification.dynamics import DYNAMICS, dynamics_of
 
     robot, held = truth.robot, base.robot
     values = dict(zip(DYNAMICS, np.asarray(dynamics_of(robot)).tolist(), strict=True))
@@ -71,15 +70,13 @@ def main(argv=None) -> dict:
 
     from tuning.outputs import write_json
     from wmrjax import Gains, figure_eight, paper_scenario, simulate
-    from wmrjax.identification.identify import (
-        DYNAMICS,
-        guess_scenario,
-        identify,
-        prediction_error,
-        verdict,
-    )
-    from wmrjax.io.logs import log_from_trajectory
-    from wmrjax.model.plants import PLANTS
+    from wmrjax.identification.dynamics import DYNAMICS
+    from wmrjax.identification.identify import identify
+    from wmrjax.identification.leaves import guess_scenario
+    from wmrjax.identification.prediction import prediction_error
+    from wmrjax.identification.verdict import verdict
+    from wmrjax.io.simulated_log import log_from_trajectory
+    from wmrjax.registry import PLANTS
 
     plant = PLANTS[args.plant]
     paper = figure_eight(paper_scenario())

@@ -133,7 +133,7 @@ def main(argv=None) -> dict:
     if not (math.isfinite(args.weight_no_worse) and args.weight_no_worse >= 0):
         parser.error(f"--weight-no-worse must be finite and >= 0, got {args.weight_no_worse}")
     out = checked_out(parser, args, "pareto", WRITES)
-    default_weight = TuneConfig().weight_rms_torque
+    default_weight = TuneConfig().weights.rms_torque
 
     points, references = [], None
     with progress(len(args.weights), "tuning runs", quiet=args.quiet, unit="run") as bar:

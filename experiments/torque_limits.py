@@ -6,8 +6,8 @@
 
 For each limit (N·m per wheel, on the true robot and the controller's model) the
 robust controller runs the tuner's held-out batch (`tuning.evaluation.heldout_set`)
-over 20 s: `Gains.paper()` with every kinematic law (`wmrjax.control.kinematic_law.KINEMATIC_LAWS`)
-and every adaptive law (`wmrjax.control.robust.ADAPTATIONS`), and the gains of
+over 20 s: `Gains.paper()` with every kinematic law (`wmrjax.registry.KINEMATIC_LAWS`)
+and every adaptive law (`wmrjax.registry.ADAPTATIONS`), and the gains of
 `--tuned LIMIT=FILE` (a gains.json of `python -m tuning.optimize --torque-limit
 LIMIT`) with --tuned-kinematic-law and --tuned-adaptation (default "point" and
 "bounded", the tuner's defaults under a limit). A scenario is lost when its
@@ -166,8 +166,7 @@ def _tuned(parser, specs: list[str], limits: list[float]) -> dict:
 
 
 def build_parser():
-    from wmrjax.control.kinematic_law import KINEMATIC_LAWS
-    from wmrjax.control.robust import ADAPTATIONS
+    from wmrjax.registry import ADAPTATIONS, KINEMATIC_LAWS
 
     parser = make_parser("python -m experiments.torque_limits", __doc__)
     parser.add_argument(
@@ -223,8 +222,7 @@ def main(argv=None) -> dict:
 
     import wmrjax as w
     from tuning.evaluation import heldout_set
-    from wmrjax.control.kinematic_law import KINEMATIC_LAWS
-    from wmrjax.control.robust import ADAPTATIONS
+    from wmrjax.registry import ADAPTATIONS, KINEMATIC_LAWS
 
     names, batch = heldout_set(1000, args.heldout_size, w.SampleRanges())
     settings = {

@@ -76,7 +76,7 @@ def main(argv=None) -> dict:
         def metrics(params):
             costs = rollout_batch(
                 controller, params, scenarios, dt=args.dt, t_final=args.t_final, cost=cost
-            )
+            ).costs
             costs = jax.tree.map(np.asarray, costs)
             bar.update(args.n)
             return user_metrics(costs)

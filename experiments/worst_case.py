@@ -8,7 +8,7 @@ search and CMA-ES each spend `--budget` rollouts on the same attack of a fixed
 controller (--controller: a registered name, FILE.py:CLASS or MODULE:CLASS) with
 its parameters (--gains, read with its space; default its default_params()):
 `--objective` (ISE from --error-start, max ‖e‖ after --settle, or peak torque)
-over the same box (`--space`, `wmrjax.search.scenario_space.SPACES`). A
+over the same box (`--space`, `wmrjax.registry.SPACES`). A
 value-and-gradient is counted as the rollouts it costs in wall time, measured at
 the start of the run (the "cost_ratio" of worst_case.json; null when --methods
 has no gradient). Reported per method, over the seeds: the worst
@@ -49,7 +49,7 @@ WRITES = ("worst_case.json", "worst_theta.json", "worst_case.png")
 
 def build_parser():
     """The command line of `python -m experiments.worst_case`."""
-    from wmrjax.search.scenario_space import SPACES
+    from wmrjax.registry import SPACES
     from wmrjax.search.worst_case import OBJECTIVES
 
     parser = make_parser("python -m experiments.worst_case", __doc__.split("\n\n")[2])
@@ -196,9 +196,9 @@ def main(argv=None) -> dict:
     import optax
 
     from tuning.outputs import write_json
-    from wmrjax import CostConfig, SaveAt, rollout
+    from wmrjax import CostConfig, SaveAt, Settings, rollout
     from wmrjax._infra.devices import chunk_size
-    from wmrjax.search.scenario_space import SPACES
+    from wmrjax.registry import SPACES
     from wmrjax.search.worst_case import (
         Attack,
         ascent_step,
@@ -218,7 +218,8 @@ def main(argv=None) -> dict:
     started = time.perf_counter()
     space = SPACES[args.space]()
     cost = CostConfig(error_start=args.error_start, settle=args.settle)
-    attack = Attack(args.objective, controller, params, args.dt, args.t_final, cost)
+    settings = Settings(dt=args.dt, t_final=args.t_final, cost=cost)
+    attack = Attack(args.objective, controller, params, settings)
     evaluate = evaluator(attack, space)
     optimizer = optax.adam(args.lr)
     step = ascent_step(attack, space, optimizer)
@@ -290,10 +291,10 @@ def main(argv=None) -> dict:
         )
 
     def draw():
-        options = dict(dt=args.dt, t_final=args.t_final, cost=cost, save=SaveAt(steps=True))
+        options = dict(settings=settings, save=SaveAt(steps=True))
         nominal = rollout(controller, params, space.scenario(space.origin()), **options)
         worst = rollout(controller, params, space.scenario(worst_theta), **options)
-        as_numpy = (jax.tree.map(np.asarray, t) for t in (nominal, worst))
+        as_numpy = (jax.tree.map(np.asarray, s.trajectory) for s in (nominal, worst))
         _plot(out / "worst_case.png", *as_numpy, worst_method)
 
     print(f"outputs: {out}", flush=True)

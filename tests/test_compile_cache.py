@@ -1,9 +1,7 @@
 """The persistent compilation cache: a second process reuses what the first compiled."""
 
-import subprocess
-import sys
-
 import pytest
+from helpers import run_python
 
 SCRIPT = """
 import logging
@@ -22,13 +20,7 @@ print(float(w.tracking_cost(w.Gains.paper(), w.paper_scenario(), t_final=0.3).lo
 @pytest.mark.slow
 def test_second_process_reuses_the_cache(tmp_path):
     def run():
-        proc = subprocess.run(
-            [sys.executable, "-c", SCRIPT, str(tmp_path)],
-            capture_output=True,
-            text=True,
-            timeout=300,
-            check=True,
-        )
+        proc = run_python("-c", SCRIPT, str(tmp_path), timeout=300, check=True)
         hits = "Persistent compilation cache hit for 'jit__rollout'" in proc.stderr
         return proc.stdout.strip(), hits
 

@@ -14,9 +14,7 @@ import numpy as np
 import pytest
 
 import wmrjax as w
-from wmrjax.control.saturation import SATURATIONS
-from wmrjax.model.plants import PLANTS
-from wmrjax.registry import CONTROLLERS, by_name, load_controller
+from wmrjax.registry import CONTROLLERS, PLANTS, SATURATIONS, by_name, load_controller
 
 EXAMPLE = Path(__file__).parents[1] / "docs" / "examples" / "pid_feedforward.py"
 LIMIT = 20.0  # N·m on the first scenario: every controller's start saturates there
@@ -40,7 +38,7 @@ def _batch():
 CASES = list(itertools.product(CONTROLLER_CLASSES, PLANTS, SATURATIONS))
 
 
-@pytest.mark.slow  # 12 cases, each compiling a recorded rollout, a batch and a gradient
+@pytest.mark.slow  # 12 cases, each compiling a recorded rollout and a batch's gradient
 @pytest.mark.parametrize(("controller", "plant", "saturation"), CASES)
 def test_a_controller_plant_and_saturation_conform(controller, plant, saturation):
     ctrl, batch = _controller(controller), _batch()
@@ -78,17 +76,16 @@ def test_a_controller_plant_and_saturation_conform(controller, plant, saturation
     np.testing.assert_allclose(traj.error, body, atol=1e-9)
     np.testing.assert_allclose(traj.v_c, traj.wheel_speed - traj.s, atol=1e-12)
 
-    costs = jax.jit(lambda p, s: w.rollout_batch(ctrl, p, s, **options))(params, batch)
-    assert costs.loss.shape == (2,) and np.all(np.isfinite(costs.loss))
-    single = w.rollout(ctrl, params, one, **options)
-    np.testing.assert_allclose(costs.loss[0], single.loss, rtol=1e-12)
-
     space = ctrl.space()
 
-    def mean_loss(theta):
-        return jnp.mean(w.rollout_batch(ctrl, space.to_params(theta), batch, **options).loss)
+    def mean_loss(theta):  # and the batch's losses: one compiled program for both
+        losses = w.rollout_batch(ctrl, space.to_params(theta), batch, **options).costs.loss
+        return jnp.mean(losses), losses
 
-    grad = jax.jit(jax.grad(mean_loss))(space.to_vector(params))
+    grad, losses = jax.jit(jax.grad(mean_loss, has_aux=True))(space.to_vector(params))
+    assert losses.shape == (2,) and np.all(np.isfinite(losses))
+    # a batch entry is its single rollout: the recorded one's costs are the unrecorded ones'
+    np.testing.assert_allclose(losses[0], traj.costs.loss, rtol=1e-12)
     assert grad.shape == (space.size,) and np.all(np.isfinite(grad))
     assert np.any(grad != 0)
 
@@ -168,7 +165,7 @@ def test_a_controller_is_keyed_by_its_value_not_its_name():
     finally:
         CONTROLLERS.clear()
         CONTROLLERS.update(before)
-    direct = w.rollout(Doubled(), gains, scenario, t_final=0.1)
+    direct = w.rollout(Doubled(), gains, scenario, t_final=0.1).costs
     jax.tree.map(np.testing.assert_array_equal, second, direct)  # not the old trace
     assert float(second.torque) > 1.5 * float(first.torque)
     assert w.Robust(adaptation="paper") == w.Robust() and hash(w.Robust()) == hash(w.Robust())
@@ -195,7 +192,7 @@ def test_the_string_conveniences_are_the_rollout_of_the_named_objects():
         plant=w.LagrangianPlant(),
         saturation=w.SmoothSaturation(),
         t_final=0.5,
-    )
+    ).costs
     jax.tree.map(np.testing.assert_array_equal, by_names, objects)
 
 

@@ -1,12 +1,10 @@
 """The batch entry points split a batch over several host devices and give the same numbers."""
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from helpers import run_python
 
 _SCRIPT = """
 import json, jax
@@ -28,14 +26,7 @@ print(json.dumps({{
 
 
 def _run(devices: int) -> dict:
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    out = subprocess.run(
-        [sys.executable, "-c", _SCRIPT.format(devices=devices)],
-        capture_output=True,
-        text=True,
-        env=env,
-        check=True,
-    )
+    out = run_python("-c", _SCRIPT.format(devices=devices), check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import exit_status, python_env
 
 from experiments import distributed
 
@@ -21,12 +22,10 @@ TIMEOUT = 480.0  # s for both runs together; each took about 60 s on the project
 def _start(tmp_path: Path, name: str, *options: str) -> tuple[subprocess.Popen, Path]:
     """`python -m experiments.distributed --out <name>.npz *options` in its own process
     group, its output to <name>.log; returns the process and the .npz path."""
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     out, log = tmp_path / f"{name}.npz", (tmp_path / f"{name}.log").open("w")
     command = [sys.executable, "-m", "experiments.distributed", "--out", str(out), *options]
-    process = subprocess.Popen(
-        command, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-    )
+    env, output = python_env(), {"stdout": log, "stderr": subprocess.STDOUT}
+    process = subprocess.Popen(command, cwd=ROOT, env=env, start_new_session=True, **output)
     log.close()
     return process, out
 
@@ -73,6 +72,4 @@ def test_two_processes_equal_one(tmp_path):
     ],
 )
 def test_usage_errors(options, tmp_path):
-    with pytest.raises(SystemExit) as exit_info:
-        distributed.main(["--out", str(tmp_path / "r.npz"), *options])
-    assert exit_info.value.code == 2
+    assert exit_status(distributed.main, ["--out", str(tmp_path / "r.npz"), *options]) == 2

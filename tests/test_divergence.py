@@ -2,13 +2,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import assert_finite, central_difference, dop853, with_target
 
 import wmrjax as w
+from wmrjax.model.signals import signals_at
+from wmrjax.sim.divergence import health
 
 
 def _target_behind():
-    sc = w.paper_scenario()
-    return sc._replace(target=sc.target._replace(p0=jnp.array([-3.0, 0.4])))
+    return with_target(w.paper_scenario(), p0=jnp.array([-3.0, 0.4]))
 
 
 def test_target_behind_the_robot_is_flagged_and_finite():
@@ -28,20 +30,36 @@ def test_penalty_counts_the_lost_horizon_and_the_barrier():
     np.testing.assert_allclose(c.loss, expected, rtol=1e-12)
 
 
-def _fl_with_lam1(lam1, cost=w.CostConfig()):
+def _with_lam1(lam1):
     g = w.Gains.paper()
-    gains = g._replace(lam=jnp.stack([jnp.asarray(lam1), g.lam[1]]))
-    return w.tracking_cost(gains, w.paper_scenario(), cost, controller="fl", t_final=4.0)
+    return g._replace(lam=jnp.stack([jnp.asarray(lam1), g.lam[1]]))
+
+
+def _fl_with_lam1(lam1, cost=w.CostConfig()):
+    return w.tracking_cost(_with_lam1(lam1), w.paper_scenario(), cost, controller="fl", t_final=4.0)
+
+
+def _singular_margin(t, state):
+    """|ζ1| - zeta1_min of a closed-loop state of the paper scenario, as the rollout checks it."""
+    sc = w.paper_scenario()
+    signals, limits = signals_at(sc, t), w.DivergenceLimits()
+    pose, speed, adaptive = state.pose, state.wheel_speed, state.control_state
+    return health(signals, pose, speed, adaptive, sc.estimate, limits)[1].zeta1
 
 
 @pytest.mark.slow
 def test_divergence_time_is_placed_between_steps_and_differentiable():
     c = _fl_with_lam1(2.0)
     assert int(c.reason) == w.Reason.SINGULAR
-    assert 2.576 < float(c.t_diverged) < 2.577  # not on the 1 ms grid
+    # the reference crosses |ζ1| = zeta1_min at t_ref; the 1 ms rollout places its
+    # crossing within half a step of it, between two steps (not on the grid)
+    fl, settings = w.FeedbackLinearization(), w.Settings(t_final=4.0)
+    solution, _ = dop853(fl, _with_lam1(2.0), w.paper_scenario(), settings, _singular_margin)
+    (t_ref,) = solution.t_events[0]
+    steps = float(c.t_diverged) / settings.dt
+    assert abs(float(c.t_diverged) - t_ref) < settings.dt / 2 and steps != round(steps)
     grad = jax.grad(lambda lam1: _fl_with_lam1(lam1).t_diverged)(2.0)
-    h = 1e-3
-    central = (_fl_with_lam1(2.0 + h).t_diverged - _fl_with_lam1(2.0 - h).t_diverged) / (2 * h)
+    central = central_difference(lambda lam1: _fl_with_lam1(lam1).t_diverged, 2.0, 1e-3)
     np.testing.assert_allclose(grad, central, rtol=1e-3)
     assert grad < 0  # a larger Λ1 diverges earlier
 
@@ -65,8 +83,7 @@ def test_barrier_is_zero_far_from_the_limit():
 
 
 def test_target_at_the_robot_is_singular_at_t0():
-    sc = w.paper_scenario()
-    sc = sc._replace(target=sc.target._replace(p0=jnp.zeros(2)))
+    sc = with_target(w.paper_scenario(), p0=jnp.zeros(2))
     c = w.tracking_cost(w.Gains.paper(), sc, t_final=1.0)
     assert int(c.reason) == w.Reason.SINGULAR and float(c.t_diverged) == 0.0
     np.testing.assert_allclose(c.loss, w.CostConfig().divergence_penalty * 1.0)
@@ -86,16 +103,14 @@ def test_bad_scenario_in_a_batch_is_a_flag_not_a_nan():
     def batch_loss(gains):
         return jnp.mean(w.tracking_cost_batch(gains, _mixed_batch(), t_final=6.0).loss)
 
-    grad = jax.grad(batch_loss)(g)
-    assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(grad))
+    assert_finite(jax.grad(batch_loss)(g))
 
 
 def test_fl_divergence_gradient_is_finite():
     def loss(gains):
         return w.tracking_cost(gains, w.paper_scenario(), controller="fl", t_final=6.0).loss
 
-    grad = jax.grad(loss)(w.Gains.paper())
-    assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(grad))
+    assert_finite(jax.grad(loss)(w.Gains.paper()))
 
 
 def test_nonfinite_state_is_flagged():

@@ -2,11 +2,9 @@
 non-empty --out refused unless --overwrite (which removes only the script's own files),
 progress that --quiet turns off, and exit 5 when a plot fails after the results."""
 
-import json
-
 import pytest
+from helpers import exit_status, paper_gains_file, read_json, write_files
 
-import wmrjax as w
 from experiments import (
     certify,
     cotune,
@@ -37,39 +35,28 @@ WRITING = {  # a script that writes to --out: the arguments of a small run, and 
 
 @pytest.mark.parametrize("tool", [*WRITING, paper_scenario, plant_cost], ids=lambda m: m.__name__)
 def test_help_ends_with_the_exit_statuses(tool, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        tool.main(["--help"])
-    assert exit_info.value.code == 0
+    assert exit_status(tool.main, ["--help"]) == 0
     assert capsys.readouterr().out.rstrip().endswith(EXIT_HELP)
 
 
 @pytest.mark.parametrize("tool", list(WRITING), ids=lambda m: m.__name__)
 def test_a_non_empty_out_is_refused_before_anything_runs(tool, tmp_path, capsys):
-    gains = tmp_path / "gains.json"
-    w.Gains.paper().save(gains)
+    gains = paper_gains_file(tmp_path / "gains.json")
     args, written = WRITING[tool]
-    out = tmp_path / "out"
-    out.mkdir()
-    (out / "notes.txt").write_text("mine\n")
-    (out / written).write_text("{}\n")  # another run's
+    out = write_files(tmp_path / "out", {"notes.txt": "mine\n", written: "{}\n"})  # another run's
     argv = [str(gains) if a == "GAINS" else a for a in args]
-    with pytest.raises(SystemExit) as exit_info:
-        tool.main([*argv, "--out", str(out), "--no-compile-cache"])
-    assert exit_info.value.code == 2
+    assert exit_status(tool.main, [*argv, "--out", str(out), "--no-compile-cache"]) == 2
     assert f"--out {out} is not empty" in capsys.readouterr().err
     assert sorted(p.name for p in out.iterdir()) == sorted(["notes.txt", written])
     assert (out / written).read_text() == "{}\n"
 
 
 def test_overwrite_replaces_only_the_scripts_files_and_quiet_hides_the_progress(tmp_path, capsys):
-    out = tmp_path / "out"
-    out.mkdir()
-    (out / "notes.txt").write_text("mine\n")
-    (out / "certificate.json").write_text("{}\n")
+    out = write_files(tmp_path / "out", {"notes.txt": "mine\n", "certificate.json": "{}\n"})
     argv = ["--quick", "--out", str(out), "--overwrite", "--no-compile-cache"]
     certify.main(argv)
     assert "rollouts: 100%" in capsys.readouterr().err  # 8 of 8 rollouts done
-    assert json.loads((out / "certificate.json").read_text())["n"] == 8
+    assert read_json(out / "certificate.json")["n"] == 8
     assert (out / "notes.txt").read_text() == "mine\n"
     certify.main([*argv, "--quiet"])
     assert "rollouts" not in capsys.readouterr().err
@@ -80,9 +67,7 @@ def test_the_patterns_of_cotune_and_pareto_reach_their_tuning_runs_and_nothing_e
     mine = ["notes.txt", "deployment_1/notes.txt", "other/gains.json"]
     theirs = ["gains_ros2.yaml", "deployment_1/identified.json", "deployment_1/tune/gains.json"]
     theirs += ["default_tuner/result.json", "oracle/history.csv", "real_robot.json"]
-    for name in (*mine, *theirs, "weight_2/result.json"):
-        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
-        (tmp_path / name).write_text("x\n")
+    write_files(tmp_path, {name: "x\n" for name in (*mine, *theirs, "weight_2/result.json")})
     output_dir(tmp_path, "cotune", cotune.WRITES, overwrite=True)
     left = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*") if p.is_file())
     assert left == sorted([*mine, "weight_2/result.json"])
@@ -97,10 +82,8 @@ def test_a_failed_plot_after_the_results_is_a_warning_and_exit_5(tmp_path, monke
 
     monkeypatch.setattr(sweep, "plot_grid", broken)
     argv = ["--quick", "--grids", "slip", "--out", str(tmp_path), "--quiet", "--no-compile-cache"]
-    with pytest.raises(SystemExit) as exit_info:
-        sweep.main(argv)
-    assert exit_info.value.code == AFTER_RUN_FAILED
-    assert set(json.loads((tmp_path / "sweep.json").read_text())["grids"]) == {"slip"}
+    assert exit_status(sweep.main, argv) == AFTER_RUN_FAILED
+    assert set(read_json(tmp_path / "sweep.json")["grids"]) == {"slip"}
     warning = "WARNING: the heatmaps failed after the results were written: RuntimeError: "
     warning += "no display"
     assert warning in capsys.readouterr().err

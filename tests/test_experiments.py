@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from helpers import PAPER_FIGURES_RUNS, exit_status, paper_gains_file, read_json  # noqa: E402
 
 import tuning.evaluation as tuning_evaluation  # noqa: E402
 import wmrjax as w  # noqa: E402
@@ -35,9 +36,8 @@ def test_paper_scenario_rows_state_their_window():
 
 
 def test_settle_outside_the_horizon_is_a_usage_error():
-    with pytest.raises(SystemExit) as exit_info:
-        paper_scenario.main(["--t-final", "3.0", "--settle", "5", "--no-compile-cache"])
-    assert exit_info.value.code == 2
+    argv = ["--t-final", "3.0", "--settle", "5", "--no-compile-cache"]
+    assert exit_status(paper_scenario.main, argv) == 2
 
 
 def test_paper_figures_flag_fl_show_it_with_the_guard_only_and_overlay_tuned_gains(tmp_path):
@@ -48,14 +48,7 @@ def test_paper_figures_flag_fl_show_it_with_the_guard_only_and_overlay_tuned_gai
     args = ["--gains", str(path), "--t-final", "3.0", "--dt", "1e-3", "--out", str(out)]
     report = paper_figures.main([*args, "--no-compile-cache"])
     runs = report["runs"]
-    assert set(runs) == {
-        "robust, smooth layers",
-        "robust, paper layers",
-        "FL",
-        "FL, guard only",
-        "tuned, smooth layers",
-        "tuned, paper layers",
-    }
+    assert set(runs) == {*PAPER_FIGURES_RUNS, "tuned, smooth layers", "tuned, paper layers"}
     assert runs["FL"]["diverged"] and runs["FL"]["reason"] == "SINGULAR"
     assert runs["FL, guard only"]["t_diverged_s"] > runs["FL"]["t_diverged_s"]
     for label in ("robust, smooth layers", "robust, paper layers"):
@@ -64,7 +57,7 @@ def test_paper_figures_flag_fl_show_it_with_the_guard_only_and_overlay_tuned_gai
         assert row["integral_error_sq_before_slip_m2s"] > row["integral_error_sq_after_slip_m2s"]
     tuned, paper = runs["tuned, smooth layers"], runs["robust, smooth layers"]  # larger Λ
     assert tuned["integral_error_sq_before_slip_m2s"] < paper["integral_error_sq_before_slip_m2s"]
-    assert json.loads((out / "metrics.json").read_text())["runs"] == runs
+    assert read_json(out / "metrics.json")["runs"] == runs
     for name in paper_figures.FIGURES:
         assert (out / f"{name}.png").stat().st_size > 10_000
 
@@ -109,11 +102,11 @@ def test_slip_drift_grows_as_the_limit_falls_and_ignores_a_backward_push():
 
 @pytest.mark.slow
 def test_torque_limits_quick_rows_and_drift_bound(tmp_path):
-    w.Gains.paper().save(tmp_path / "tuned.json")
-    argv = ["--quick", "--limits", "20", "--tuned", f"20={tmp_path / 'tuned.json'}"]
+    tuned = paper_gains_file(tmp_path / "tuned.json")
+    argv = ["--quick", "--limits", "20", "--tuned", f"20={tuned}"]
     out = tmp_path / "out"
     report = torque_limits.main([*argv, "--out", str(out), "--no-compile-cache"])
-    written = json.loads((out / "torque_limits.json").read_text())
+    written = read_json(out / "torque_limits.json")
     assert json.dumps(written) == json.dumps(report)  # NaN (a window all lost) included
     rows = {(r["gains"], r["kinematic_law"], r["adaptation"]): r for r in report["rows"]}
     adaptations = ("paper", "conditional", "bounded")
@@ -144,19 +137,18 @@ def test_torque_limits_quick_rows_and_drift_bound(tmp_path):
     ],
 )
 def test_torque_limits_refuses_a_bad_tuned_spec(spec, message, capsys):
-    with pytest.raises(SystemExit):
-        torque_limits.main(["--limits", "20", "--tuned", spec])
+    exit_status(torque_limits.main, ["--limits", "20", "--tuned", spec])
     assert message in capsys.readouterr().err
 
 
 @pytest.mark.slow
 def test_plant_fidelity_quick_table_and_figure(tmp_path):
-    w.Gains.paper().save(tmp_path / "tuned.json")
+    tuned = paper_gains_file(tmp_path / "tuned.json")
     out = tmp_path / "out"
-    argv = ["--quick", "--tuned-on-paper", str(tmp_path / "tuned.json"), "--out", str(out)]
+    argv = ["--quick", "--tuned-on-paper", str(tuned), "--out", str(out)]
     report = plant_fidelity.main([*argv, "--no-compile-cache"])
     assert (out / "fidelity.png").stat().st_size > 0
-    assert json.loads((out / "fidelity.json").read_text())["rows"] == report["rows"]
+    assert read_json(out / "fidelity.json")["rows"] == report["rows"]
     cases = {(r["case"], r["scenarios"], r["plant"]): r for r in report["rows"]}
     assert len(cases) == 3 * 2 * 2  # robust, FL, tuned on paper × paper, held-out × both plants
     robust = [cases[("robust Gains.paper()", "paper", p)] for p in plant_fidelity.PLANTS]

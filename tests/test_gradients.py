@@ -53,8 +53,8 @@ def test_gradient_matches_finite_differences_full_horizon():
 def test_check_grads_both_modes_short_horizon():
     sc = w.paper_scenario()
 
-    def loss(vec):
-        return w.tracking_cost(_unflat(vec), sc, t_final=1.0).loss
+    def loss(vec):  # the short horizon above: its compiled programs (and cache entries) serve
+        return w.tracking_cost(_unflat(vec), sc, t_final=4.0).loss
 
     jax.test_util.check_grads(
         loss, (_flat(w.Gains.paper()),), order=1, modes=["fwd", "rev"], eps=1e-6, rtol=1e-4

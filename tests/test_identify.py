@@ -9,21 +9,15 @@ import numpy as np
 import pytest
 
 from wmrjax import Gains, PaperPlant, figure_eight, paper_scenario, simulate
-from wmrjax.identification.identify import (
-    DYNAMICS,
-    Windows,
-    _covariance,
-    default_domain,
-    draws_around,
-    dynamics_of,
-    guess_scenario,
-    identify,
-    load_identified,
-    prediction_error,
-    replay,
-    verdict,
-)
-from wmrjax.io.logs import LogNoise, log_from_trajectory
+from wmrjax.identification.dynamics import DYNAMICS, dynamics_of
+from wmrjax.identification.identify import _covariance, identify
+from wmrjax.identification.leaves import default_domain, guess_scenario
+from wmrjax.identification.prediction import prediction_error
+from wmrjax.identification.replay import replay
+from wmrjax.identification.spread import draws_around, load_identified
+from wmrjax.identification.verdict import verdict
+from wmrjax.identification.windows import Windows
+from wmrjax.io.simulated_log import LogNoise, log_from_trajectory
 
 
 def _guess():
@@ -160,8 +154,16 @@ def test_replay_works_under_jit_vmap_and_grad(log, truth):
 
     gradient = jax.jit(jax.grad(final_speed))(jnp.asarray(13.0))
     assert np.isfinite(gradient) and gradient != 0
-    batched = jax.vmap(lambda x: replay(truth, PaperPlant(), x, t, torque, 2))(jnp.stack([x0, x0]))
+    eager = jax.grad(final_speed)(jnp.asarray(13.0))
+    np.testing.assert_allclose(gradient, eager, rtol=1e-12)  # jit: eager
+    central = (final_speed(13.0 + 1e-4) - final_speed(13.0 - 1e-4)) / 2e-4
+    np.testing.assert_allclose(gradient, central, rtol=1e-6)  # grad: a central difference
+    starts = jnp.stack([x0, jnp.asarray(data.measured[-2, 0])])
+    batched = jax.vmap(lambda x: replay(truth, PaperPlant(), x, t, torque, 2))(starts)
     assert batched.shape == (2, len(t), 5)
+    for start, row in zip(starts, batched, strict=True):  # vmap: a loop
+        alone = replay(truth, PaperPlant(), start, t, torque, 2)
+        np.testing.assert_allclose(row, alone, rtol=1e-12)
 
 
 @pytest.mark.slow

@@ -9,15 +9,14 @@ import numpy as np
 import pytest
 
 from wmrjax import Gains, figure_eight, paper_scenario, simulate, with_knots
-from wmrjax.identification.identify import (
-    Prediction,
-    guess_scenario,
-    identify,
-    load_identified,
-    verdict,
-)
-from wmrjax.io.logs import LogNoise, RobotLog, log_from_trajectory
+from wmrjax.identification.identify import identify
+from wmrjax.identification.leaves import guess_scenario
+from wmrjax.identification.prediction import Prediction
+from wmrjax.identification.spread import load_identified
+from wmrjax.identification.verdict import verdict
+from wmrjax.io.robot_log import RobotLog
 from wmrjax.io.scenario_file import scenario_to_dict
+from wmrjax.io.simulated_log import LogNoise, log_from_trajectory
 
 
 def judged(**changes):

@@ -1,6 +1,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+from helpers import assert_trees_close
 
 from wmrjax.sim.integrators import rk4
 
@@ -58,8 +59,7 @@ def test_rk4_scanned_stages_match_the_stages_written_out():
     y = {"angle": jnp.array([0.3, -1.2]), "rate": jnp.array([0.5, 2.0])}
     got, aux = rk4(_pendulum, 0.01)(jnp.asarray(0.7), y, 9.81)
     want, want_aux = _written_out(_pendulum, 0.01, jnp.asarray(0.7), y, 9.81)
-    for a, b in zip(jax.tree.leaves((got, aux)), jax.tree.leaves((want, want_aux)), strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-15, atol=1e-15)
+    assert_trees_close((got, aux), (want, want_aux), rtol=1e-15, atol=1e-15)
 
 
 def test_rk4_keeps_float32_and_differentiates_like_the_stages_written_out():

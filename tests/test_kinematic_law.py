@@ -9,12 +9,10 @@ import wmrjax as w
 from tuning.evaluation import named_scenarios
 from wmrjax.control.kinematic_law import (
     adaptation_weight,
-    braked_part,
     target_in_body,
     tracking_error,
     velocity_command,
 )
-from wmrjax.control.layers import LAYERS
 from wmrjax.model.kinematics import heading, pose_rate
 from wmrjax.model.signals import TargetState, signals_at
 from wmrjax.sim.divergence import health
@@ -28,6 +26,7 @@ GAMMA_HAT = jnp.asarray(0.3)
 def command_and_error_rate(law: str, pose: jax.Array):
     """(v_c, e, ė, ω): the command, and the error's rate and the yaw rate if the
     slip-free wheels follow it."""
+    law = w.KinematicLaw.of(law)
     v_c, e = velocity_command(TARGET, pose, GAMMA_HAT, GAINS, MODEL, kinematic_law=law)
     pose_dot = pose_rate(v_c, jnp.zeros(3), MODEL, heading(pose[2], GAINS.kappa))
 
@@ -43,7 +42,7 @@ def command_and_error_rate(law: str, pose: jax.Array):
 @pytest.mark.parametrize("pose", [[0.0, 0.0, 0.3], [0.4, -0.2, -1.1], [1.0, 1.5, 2.0]])
 def test_each_law_gives_its_error_dynamics(pose):
     def robust_term(e):
-        return GAMMA_HAT * LAYERS["smooth"].direction(e, GAINS.varsigma)
+        return GAMMA_HAT * w.SmoothLayers().direction(e, GAINS.varsigma)
 
     _, e, e_dot, _ = command_and_error_rate("paper", jnp.asarray(pose))
     np.testing.assert_allclose(e_dot, -GAINS.lam * e - robust_term(e), atol=1e-12)
@@ -79,7 +78,13 @@ def test_the_braking_bound_limits_only_the_point_laws_closing_speed():
 
     def forward_and_yaw(law, speed_limit):
         v_c, e = velocity_command(
-            TARGET, pose, jnp.asarray(0.0), GAINS, MODEL, speed_limit=speed_limit, kinematic_law=law
+            TARGET,
+            pose,
+            jnp.asarray(0.0),
+            GAINS,
+            MODEL,
+            speed_limit=speed_limit,
+            kinematic_law=w.KinematicLaw.of(law),
         )
         r, b = MODEL.r, MODEL.b
         return np.array([r * (v_c[0] + v_c[1]) / 2, r * (v_c[0] - v_c[1]) / (2 * b)]), e
@@ -95,13 +100,24 @@ def test_the_braking_bound_limits_only_the_point_laws_closing_speed():
 
 def test_the_point_law_brakes_and_fades_adaptation_on_the_forward_feedback_only():
     feedback = jnp.array([0.2, 9.0])  # m/s: a small closing speed, a large lateral one
-    np.testing.assert_array_equal(braked_part(feedback, "paper"), feedback)
-    np.testing.assert_array_equal(braked_part(feedback, "point"), feedback[:1])
+    paper, point = w.TargetLaw(), w.LookAheadLaw()
+    np.testing.assert_array_equal(paper.braked_part(feedback), feedback)
+    np.testing.assert_array_equal(point.braked_part(feedback), feedback[:1])
     limit = jnp.asarray(3.0)
-    assert adaptation_weight(braked_part(feedback, "point"), limit) == 1.0
-    assert adaptation_weight(braked_part(feedback, "paper"), limit) == 0.0
-    with pytest.raises(ValueError, match="kinematic_law must be one of"):
-        braked_part(feedback, "unicycle")
+    assert adaptation_weight(point.braked_part(feedback), limit) == 1.0
+    assert adaptation_weight(paper.braked_part(feedback), limit) == 0.0
+    with pytest.raises(ValueError, match=r"kinematic_law must be one of \['paper', 'point'\]"):
+        w.Robust(kinematic_law="unicycle")
+
+
+def test_the_names_are_the_kinematic_law_objects():
+    assert w.KinematicLaw.of("paper") == w.TargetLaw() and w.TargetLaw().singular
+    assert w.KinematicLaw.of("point") == w.LookAheadLaw() and not w.LookAheadLaw().singular
+    point = w.FeedbackLinearization(kinematic_law="point")
+    assert point == w.FeedbackLinearization(kinematic_law=w.LookAheadLaw())
+    assert hash(point) == hash(w.FeedbackLinearization(kinematic_law=w.LookAheadLaw()))
+    assert not point.singular and w.FeedbackLinearization().singular
+    assert point.kinematic_law.shorthand() == "point"
 
 
 def beside_the_target(gap: float) -> w.Scenario:

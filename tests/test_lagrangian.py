@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import assert_trees_close, directional_difference, flat, with_slip
 
 import wmrjax as w
 from wmrjax.model import lagrangian
@@ -45,8 +46,7 @@ def test_autodiff_matrices_equal_the_closed_forms():
 
 
 def test_without_slip_both_plants_give_the_same_trajectory():
-    sc = w.paper_scenario()
-    sc = sc._replace(slip=sc.slip._replace(amp=jnp.zeros(3), bias=jnp.zeros(3)))
+    sc = with_slip(w.paper_scenario(), amp=jnp.zeros(3), bias=jnp.zeros(3))
     paper = w.simulate(w.Gains.paper(), sc, t_final=3.0)
     derived = w.simulate(w.Gains.paper(), sc, t_final=3.0, plant="lagrangian")
     np.testing.assert_allclose(derived.pose, paper.pose, atol=1e-9)
@@ -81,14 +81,26 @@ def test_free_rolling_conserves_kinetic_energy():
 
 @pytest.mark.slow
 def test_the_lagrangian_plant_under_jit_vmap_and_jacfwd():
-    batch = w.sample_scenarios(jax.random.PRNGKey(2), 2)
+    batch, gains = w.sample_scenarios(jax.random.PRNGKey(2), 2), w.Gains.paper()
 
-    def loss(gains, scenario):
-        return w.tracking_cost(gains, scenario, plant="lagrangian", t_final=1.0).loss
+    def jacobian_and_loss(gains, scenario):  # one program: the loss rides along as aux
+        def loss(g):
+            value = w.tracking_cost(g, scenario, plant="lagrangian", t_final=1.0).loss
+            return value, value
 
-    grads = jax.jit(jax.vmap(jax.jacfwd(loss), in_axes=(None, 0)))(w.Gains.paper(), batch)
-    flat = np.concatenate([np.ravel(g) for g in grads])
-    assert np.all(np.isfinite(flat)) and np.abs(flat).max() > 0
+        return jax.jacfwd(loss, has_aux=True)(gains)
+
+    grads, losses = jax.jit(jax.vmap(jacobian_and_loss, in_axes=(None, 0)))(gains, batch)
+    for i in range(2):  # jit of vmap: a loop of eager calls
+        one = jacobian_and_loss(gains, w.scenario_at(batch, i))
+        assert_trees_close(jax.tree.map(lambda x, i=i: x[i], (grads, losses)), one, rtol=1e-12)
+    # jacfwd: a central difference along the gains themselves (a 1e-5 relative step of each)
+    first = w.scenario_at(batch, 0)
+    along = directional_difference(lambda g: jacobian_and_loss(g, first)[1], gains, gains, 1e-5)
+    derivative = jax.tree.map(lambda x: x[0], grads)
+    np.testing.assert_allclose(flat(derivative) @ flat(gains), along, rtol=1e-6)
+    every = flat(grads)
+    assert np.all(np.isfinite(every)) and np.abs(every).max() > 0
 
 
 def test_plant_derivative_by_name():

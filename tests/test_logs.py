@@ -5,16 +5,10 @@ import numpy as np
 import pytest
 
 import wmrjax as w
-from wmrjax.io.logs import (
-    CSV_COLUMNS,
-    LogNoise,
-    RobotLog,
-    log_from_trajectory,
-    read_bag,
-    read_csv,
-    write_bag,
-    write_csv,
-)
+from wmrjax.io.csv_log import CSV_COLUMNS, read_csv, write_csv
+from wmrjax.io.robot_log import RobotLog
+from wmrjax.io.ros_bag import read_bag, write_bag
+from wmrjax.io.simulated_log import LogNoise, log_from_trajectory
 
 
 def sample_log(n=40, with_target=True) -> RobotLog:
@@ -199,7 +193,7 @@ def test_bag_joint_states_interpolated_onto_pose_stamps(tmp_path):
     from rosbags.rosbag2 import Writer
     from rosbags.typesys import Stores, get_typestore
 
-    from wmrjax.io.logs import _header
+    from wmrjax.io.ros_bag import _header
 
     store = get_typestore(Stores.ROS2_HUMBLE)
     types, path = store.types, tmp_path / "bag"

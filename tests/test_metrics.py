@@ -4,8 +4,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import (
+    assert_finite,
+    assert_trees_close,
+    directional_difference,
+    flat,
+    with_slip,
+    with_target,
+)
 
 import wmrjax as w
+
+
+def _rms_norm(vectors):
+    """sqrt(mean ‖row‖²) of the samples' rows."""
+    return np.sqrt(np.mean(np.sum(np.asarray(vectors) ** 2, axis=1)))
 
 
 @pytest.fixture(scope="module")
@@ -31,8 +44,8 @@ def test_rms_error_grows_as_fl_fails_while_the_integral_shrinks():
     g, sc = w.Gains.paper(), w.paper_scenario()
     costs = []
     for scale in (0.57, 1.0, 2.0):
-        slip = sc.slip._replace(amp=sc.slip.amp * scale, bias=sc.slip.bias * scale)
-        costs.append(w.tracking_cost(g, sc._replace(slip=slip), controller="fl", t_final=8.0))
+        scaled = with_slip(sc, amp=sc.slip.amp * scale, bias=sc.slip.bias * scale)
+        costs.append(w.tracking_cost(g, scaled, controller="fl", t_final=8.0))
     t_div = [float(c.t_diverged) for c in costs]
     assert t_div == sorted(t_div, reverse=True)
     assert costs[2].error < costs[0].error
@@ -45,9 +58,9 @@ def test_trajectory_metrics_match_numpy(runs):
     m = w.trajectory_metrics(tr, settle=10.0)
     norm_e = np.linalg.norm(tr.error, axis=1)
     np.testing.assert_allclose(m.max_error_settled, norm_e[tr.t >= 10.0].max(), rtol=1e-12)
-    np.testing.assert_allclose(m.rms_error, np.sqrt(np.mean(norm_e**2)), rtol=1e-12)
+    np.testing.assert_allclose(m.rms_error, _rms_norm(tr.error), rtol=1e-12)
     np.testing.assert_allclose(m.peak_torque, np.abs(tr.torque).max(), rtol=1e-12)
-    np.testing.assert_allclose(m.rms_torque, np.sqrt(np.mean(np.sum(tr.torque**2, 1))))
+    np.testing.assert_allclose(m.rms_torque, _rms_norm(tr.torque))
     assert float(m.t_end) == pytest.approx(12.0)
 
 
@@ -61,8 +74,8 @@ def test_rms_error_of_a_trajectory_and_of_the_costs_cover_the_same_window(runs):
     with pytest.raises(ValueError, match=r"error_start must be in \[0, t_final\) = \[0, 12\) s"):
         w.trajectory_metrics(runs["robust"], error_start=12.0)
     late = w.trajectory_metrics(runs["robust"], error_start=3.0)
-    norm_e = np.linalg.norm(runs["robust"].error, axis=1)[runs["robust"].t >= 3.0]
-    np.testing.assert_allclose(late.rms_error, np.sqrt(np.mean(norm_e**2)), rtol=1e-12)
+    late_error = runs["robust"].error[runs["robust"].t >= 3.0]
+    np.testing.assert_allclose(late.rms_error, _rms_norm(late_error), rtol=1e-12)
 
 
 def test_trajectory_metrics_of_a_diverged_rollout_cover_its_healthy_part(runs):
@@ -71,8 +84,7 @@ def test_trajectory_metrics_of_a_diverged_rollout_cover_its_healthy_part(runs):
     assert float(m.t_end) == float(tr.t_diverged)
     assert np.isnan(m.max_error_settled)  # diverged before 10 s: nothing to measure
     healthy = tr.t <= float(tr.t_diverged)
-    norm_e = np.linalg.norm(tr.error[healthy], axis=1)
-    np.testing.assert_allclose(m.rms_error, np.sqrt(np.mean(norm_e**2)), rtol=1e-12)
+    np.testing.assert_allclose(m.rms_error, _rms_norm(tr.error[healthy]), rtol=1e-12)
 
 
 def test_settle_outside_the_horizon_is_an_error(runs):
@@ -86,17 +98,24 @@ def test_trajectory_metrics_batch_jit_and_grad():
     batch = w.sample_scenarios(jax.random.PRNGKey(0), 3)  # as in test_rollout: compiled once
     trs = w.simulate_batch(g, batch, t_final=1.0)
     batched = w.trajectory_metrics(trs, settle=0.5)
-    for i in range(3):
+    for i in range(3):  # vmap: a loop over the batch
         single = w.trajectory_metrics(jax.tree.map(lambda x, i=i: x[i], trs), settle=0.5)
-        np.testing.assert_allclose(batched.rms_error[i], single.rms_error, rtol=1e-12)
+        assert_trees_close(jax.tree.map(lambda x, i=i: x[i], batched), single, rtol=1e-12)
     jitted = jax.jit(w.trajectory_metrics, static_argnames="settle")(trs, settle=0.5)
-    np.testing.assert_allclose(jitted.peak_torque, batched.peak_torque, rtol=1e-12)
+    assert_trees_close(jitted, batched, rtol=1e-12)  # jit: eager
 
     def rms(gains):
         return w.trajectory_metrics(w.simulate(gains, w.scenario_at(batch, 0), t_final=1.0), 0.5)
 
     grad = jax.grad(lambda gains: rms(gains).rms_error)(g)
-    assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(grad))
+    assert_finite(grad)
+
+    def first_rms_error(gains):  # the batch's program, compiled above, for scenario 0
+        return w.trajectory_metrics(w.simulate_batch(gains, batch, t_final=1.0), 0.5).rms_error[0]
+
+    # grad: a central difference along the gains themselves (a 1e-5 relative step of each)
+    along = directional_difference(first_rms_error, g, g, 1e-5)
+    np.testing.assert_allclose(flat(grad) @ flat(g), along, rtol=1e-6)
 
 
 def test_trajectory_records_the_tracked_point_slips_and_command(runs):
@@ -118,7 +137,7 @@ def test_trajectory_records_the_tracked_point_slips_and_command(runs):
 
 def test_an_empty_window_has_no_rms_and_error_start_must_be_inside_the_horizon():
     g, sc = w.Gains.paper(), w.paper_scenario()
-    sc = sc._replace(target=sc.target._replace(p0=jnp.zeros(2)))  # SINGULAR at t = 0
+    sc = with_target(sc, p0=jnp.zeros(2))  # SINGULAR at t = 0
     c = w.tracking_cost(g, sc, w.CostConfig(error_start=0.5), t_final=1.0)
     assert np.isnan(c.rms_error) and np.isnan(c.rms_torque) and np.isfinite(c.loss)
     with pytest.raises(ValueError, match="error_start"):

@@ -1,5 +1,7 @@
 """The tuning objective: normalised per-scenario terms, weights and the worst-case mix."""
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,7 +14,6 @@ from tuning.objective import (
     WORSE_MARGIN,
     Floors,
     Objective,
-    RolloutSettings,
     Terms,
     Weights,
     batch_costs,
@@ -28,6 +29,7 @@ from wmrjax.sim.stiffness import RK4_REAL_LIMIT
 
 T, DT = 2.0, 1e-3
 COST = w.CostConfig(error_start=0.5, settle=1.0)
+SETTINGS = w.Settings(dt=DT, t_final=T, cost=COST)
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +39,7 @@ def pair():
     g0 = w.Gains.paper()
     g1 = g0._replace(lam=g0.lam * 1.3, k=g0.k * 0.8, varsigma=g0.varsigma * 1.2)
     costs = {
-        name: batch_costs(g, scenarios, COST, RolloutSettings(DT, T))
+        name: batch_costs(g, scenarios, w.Robust(), SETTINGS)
         for name, g in (("g0", g0), ("g1", g1))
     }
     trajs = {
@@ -112,8 +114,21 @@ def test_the_stiffness_term_is_a_hinge_from_its_cushion_to_rk4s_limit(pair):
 
 
 def test_references_are_rolled_out_at_a_quarter_of_the_step():
-    settings = RolloutSettings(1e-3, 20.0, controller=w.Robust(adaptation="bounded"))
-    assert reference_settings(settings) == settings._replace(dt=2.5e-4)
+    settings = w.Settings(dt=1e-3, t_final=20.0, saturation=w.SmoothSaturation())
+    assert reference_settings(settings) == settings.replace(dt=2.5e-4)
+
+
+def test_a_run_records_its_rollouts_as_before():
+    """result.json's "rollouts", as the tuner's own settings class wrote it before the one
+    `wmrjax.Settings`: dt, t_final and the three objects, in that order."""
+    controller = w.Robust(adaptation="bounded")
+    objective = Objective(controller, SETTINGS, Weights(), Floors(), controller.space())
+    robust = {"kinematic_law": "paper", "layers": "smooth", "adaptation": "bounded"}
+    before = (
+        f'{{"dt": {DT}, "t_final": {T}, "controller": {json.dumps({"type": "Robust", **robust})}, '
+        '"plant": {"type": "PaperPlant"}, "saturation": {"type": "HardSaturation"}}'
+    )
+    assert json.dumps(objective.describe_rollouts()) == before
 
 
 def test_floors_and_divergence():
@@ -124,7 +139,7 @@ def test_floors_and_divergence():
     )
     batch = w.stack_scenarios([no_slip, singular])
     cost = w.CostConfig(error_start=1.5, settle=1.5)
-    costs = batch_costs(g, batch, cost, RolloutSettings(DT, T))
+    costs = batch_costs(g, batch, w.Robust(), SETTINGS.replace(cost=cost))
     floors = Floors(error=1.0)
     terms = normalised_terms(costs, costs, T, floors)
     assert float(costs.error[0]) < 1.0  # below the floor: compared with the floor, not itself
@@ -189,7 +204,7 @@ def test_worse_penalty_counts_each_metric_from_its_margin_below_the_start():
 
 def test_objective_value_adds_the_worse_penalty(pair):
     scenarios, g1, costs, _ = pair
-    objective = Objective(COST, RolloutSettings(DT, T), Weights(), Floors(), w.gain_space())
+    objective = Objective(w.Robust(), SETTINGS, Weights(), Floors(), w.gain_space())
     terms = normalised_terms(costs["g1"], costs["g0"], T, Floors())
     plain = batch_objective(scenario_scores(terms, Weights()), Weights())
     value, _ = objective_value(costs["g1"], costs["g0"], objective)
@@ -203,7 +218,7 @@ def test_objective_value_adds_the_worse_penalty(pair):
 @pytest.mark.slow
 def test_objective_gradient_is_finite_and_moves_every_gain(pair):
     scenarios, g1, costs, _ = pair
-    objective = Objective(COST, RolloutSettings(DT, T), Weights(), Floors(), w.gain_space())
+    objective = Objective(w.Robust(), SETTINGS, Weights(), Floors(), w.gain_space())
 
     def loss(theta):
         return batch_loss(theta, scenarios, costs["g0"], objective)[0]
@@ -218,14 +233,15 @@ def test_objective_gradient_is_finite_and_moves_every_gain(pair):
 
 @pytest.mark.slow  # 45 s, most of it compiling the forward-mode update
 def test_the_gradient_tuner_returns_the_mean_of_its_last_iterates(pair):
+    from tuning.assembly import average_start
     from tuning.gradient import gradient_method
     from tuning.objective import Batch
-    from tuning.run import average_start
 
     assert average_start(40, 0.75) == 11 and average_start(40, 0.0) is None
     assert average_start(3, 0.01) == 3  # at least the last iterate
     scenarios = pair[0]
-    objective = Objective(COST, RolloutSettings(DT, 0.6), Weights(), Floors(), w.gain_space())
+    short = SETTINGS.replace(t_final=0.6)
+    objective = Objective(w.Robust(), short, Weights(), Floors(), w.gain_space())
     method = gradient_method(
         objective,
         learning_rate=0.1,
@@ -235,7 +251,7 @@ def test_the_gradient_tuner_returns_the_mean_of_its_last_iterates(pair):
         grad_mode="fwd",
         average_from=3,
     )
-    reference = batch_costs(w.Gains.paper(), scenarios, COST, RolloutSettings(DT, 0.6))
+    reference = batch_costs(w.Gains.paper(), scenarios, w.Robust(), short)
     batch = Batch(scenarios, reference)
     state, iterates = method.init(w.gain_space().to_vector(w.Gains.paper())), []
     for _ in range(4):

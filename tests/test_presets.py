@@ -2,6 +2,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import assert_trees_equal
 
 import wmrjax as w
 from wmrjax.model.scenario import slip_at, target_at
@@ -35,6 +36,8 @@ def test_heavier_robot_changes_the_plant_not_the_model():
 
 def test_presets_compose_and_vmap_into_a_valid_batch():
     batch = jax.vmap(lambda f: w.heavier_robot(w.figure_eight(), factor=f))(jnp.array([1.0, 2.0]))
+    loop = [w.heavier_robot(w.figure_eight(), factor=f) for f in (1.0, 2.0)]
+    assert_trees_equal(batch, w.stack_scenarios(loop))  # vmap: a loop, to the bit
     costs = w.tracking_cost_batch(w.Gains.paper(), batch, t_final=0.5)
     assert costs.loss.shape == (2,) and np.all(np.isfinite(costs.loss))
     assert costs.rms_torque[1] > costs.rms_torque[0]  # the heavier robot needs more torque

@@ -4,60 +4,40 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from helpers import dop853, with_slip, with_target
 
 import wmrjax as w
 from experiments import numpy_model
-from wmrjax.control.robust import AdaptiveGains
-from wmrjax.model.signals import signals_at
-from wmrjax.sim.rollout import LoopState, closed_loop
 
 
 def _smooth_scenario():
-    sc = w.paper_scenario()
-    slip = sc.slip._replace(
-        bias=jnp.array([0.0, 0.0, 0.1]), amp=jnp.array([0.3, 0.2, 0.0]), t_on=jnp.asarray(-1.0)
+    sc = with_slip(
+        w.paper_scenario(),
+        bias=jnp.array([0.0, 0.0, 0.1]),
+        amp=jnp.array([0.3, 0.2, 0.0]),
+        t_on=jnp.asarray(-1.0),
     )
-    target = sc.target._replace(
+    return with_target(
+        sc,
         p0=jnp.array([2.0, -0.5]),
         amp=jnp.array([0.5, 0.5]),
         freq=jnp.array([0.5, 0.5]),
         phase=jnp.array([0.0, np.pi / 2]),
     )
-    return sc._replace(slip=slip, target=target)
 
 
 def test_rk4_rollout_matches_dop853():
     gains, sc, t_final = w.Gains.paper(), _smooth_scenario(), 5.0
     tr = w.simulate(gains, sc, t_final=t_final)
     assert not tr.diverged
-    f = closed_loop(w.Robust(), w.PaperPlant(), w.HardSaturation())
-    args = (gains, sc, w.CostConfig())
-
-    def unpack(y):
-        return LoopState(y[0:3], y[3:5], AdaptiveGains(y[5], y[6]), y[7], y[8], y[9])
-
-    @jax.jit
-    def rhs(t, y):
-        dy, _ = f(signals_at(sc, t), unpack(y), args)
-        return jnp.concatenate([jnp.ravel(x) for x in jax.tree.leaves(dy)])
-
-    y0 = np.zeros(10)
-    y0[:3] = np.asarray(sc.pose0)
-    sol = solve_ivp(
-        lambda t, y: np.asarray(rhs(t, jnp.asarray(y))),
-        (0.0, t_final),
-        y0,
-        method="DOP853",
-        rtol=1e-10,
-        atol=1e-12,
-    )
-    assert sol.success
-    ref = sol.y[:, -1]
-    np.testing.assert_allclose(tr.pose[-1], ref[:3], atol=1e-6)
-    np.testing.assert_allclose(tr.wheel_speed[-1], ref[3:5], atol=1e-6)
+    solution, state = dop853(w.Robust(), gains, sc, w.Settings(t_final=t_final))
+    ref = state(solution.y[:, -1])
+    np.testing.assert_allclose(tr.pose[-1], ref.pose, atol=1e-6)
+    np.testing.assert_allclose(tr.wheel_speed[-1], ref.wheel_speed, atol=1e-6)
     np.testing.assert_allclose(
-        [tr.controller_state.gamma_hat[-1], tr.controller_state.y_hat[-1]], ref[5:7], atol=1e-6
+        [tr.controller_state.gamma_hat[-1], tr.controller_state.y_hat[-1]],
+        [ref.control_state.gamma_hat, ref.control_state.y_hat],
+        atol=1e-6,
     )
 
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from tuning.evaluation import METRICS, compare
-from tuning.run import _format_worst
+from tuning.report import format_worst
 
 NAMES = ["a", "b", "c"]
 
@@ -68,7 +68,7 @@ def test_format_worst_gives_a_line_per_metric_and_the_diverged():
     before = _metrics([1.0, 4.0, 2.0], diverged=(False, True, False))
     after = _metrics([3.0, 2.0, 1.5])
     after["rms_torque"] = np.full(3, np.nan)
-    lines = _format_worst(compare(NAMES, before, after)).splitlines()
+    lines = format_worst(compare(NAMES, before, after)).splitlines()
     assert len(lines) == 1 + len(METRICS) + 1  # header, the metrics, the diverged
     for m, line in zip(METRICS, lines[1:-1], strict=True):
         assert line.split()[0] == m and "worst before" in line

@@ -4,23 +4,26 @@ found, gains out in the robot's format, and the co-tuning experiment end to end.
 import json
 
 import pytest
+from helpers import exit_status, logged_scenario, paper_gains_file, read_json, write_files
 
 from tuning.config import TuneConfig
 from tuning.identify import main as identify_main
 from wmrjax import Gains, figure_eight, paper_scenario, simulate
-from wmrjax.identification.identify import guess_scenario, load_identified
+from wmrjax.identification.leaves import guess_scenario
+from wmrjax.identification.spread import load_identified
+from wmrjax.io.csv_log import write_csv
 from wmrjax.io.export import load_exported
-from wmrjax.io.logs import log_from_trajectory, write_bag, write_csv
+from wmrjax.io.ros_bag import write_bag
 from wmrjax.io.scenario_file import save_scenario
+from wmrjax.io.simulated_log import log_from_trajectory
 
 
 @pytest.fixture(scope="module")
 def csv_log(tmp_path_factory):
     """A 4 s log of the project's own kind (a robot 1.3× as heavy, the paper's slips)."""
-    paper = figure_eight(paper_scenario())
-    truth = paper._replace(robot=paper.robot.scaled_inertia(1.3))
     path = tmp_path_factory.mktemp("log") / "run.csv"
-    write_csv(log_from_trajectory(simulate(Gains.paper(), truth, dt=1e-3, t_final=4.0)), path)
+    trajectory = simulate(Gains.paper(), logged_scenario(), dt=1e-3, t_final=4.0)
+    write_csv(log_from_trajectory(trajectory), path)
     return path
 
 
@@ -65,10 +68,8 @@ def test_identify_names_a_log_in_milliseconds(tmp_path, capsys, csv_log):
 def test_identify_refuses_a_non_empty_out_and_overwrite_removes_only_its_files(
     tmp_path, capsys, csv_log
 ):
-    out = tmp_path / "id"
-    out.mkdir()
-    for name in ("identified.json", "identification.png", "notes.txt"):
-        (out / name).write_text("an earlier run's")
+    names = ("identified.json", "identification.png", "notes.txt")
+    out = write_files(tmp_path / "id", dict.fromkeys(names, "an earlier run's"))
     assert identify_main([str(csv_log), "--out", str(out)]) == 2
     assert "is not empty" in capsys.readouterr().err
     assert all(
@@ -80,7 +81,7 @@ def test_identify_refuses_a_non_empty_out_and_overwrite_removes_only_its_files(
     assert status == 4, err
     assert (out / "notes.txt").read_text() == "an earlier run's"  # not the command's: kept
     assert not (out / "identification.png").exists()  # the earlier run's plot: removed
-    found = json.loads((out / "identified.json").read_text())
+    found = read_json(out / "identified.json")
     assert found["verdict"]["failed"]
     assert "the solver stopped at its evaluation limit (1)" in found["verdict"]["causes"][-1]
     assert "WARNING: failed identification: the solver stopped at its evaluation limit" in err
@@ -100,8 +101,7 @@ def test_identify_shows_its_progress_unless_quiet(tmp_path, capsys, csv_log):
 
 
 def test_identify_help_has_the_exit_statuses(capsys):
-    with pytest.raises(SystemExit):
-        identify_main(["--help"])
+    exit_status(identify_main, ["--help"])
     assert "4  tuning.identify: a failed identification" in capsys.readouterr().out
 
 
@@ -117,7 +117,7 @@ def test_a_plot_that_fails_after_the_result_exits_5(tmp_path, capsys, csv_log, m
     assert "WARNING: identification.png failed (RuntimeError: no display)" in (
         capsys.readouterr().err
     )
-    assert not json.loads((out / "identified.json").read_text())["verdict"]["failed"]
+    assert not read_json(out / "identified.json")["verdict"]["failed"]
 
 
 @pytest.mark.parametrize(
@@ -129,9 +129,8 @@ def test_a_plot_that_fails_after_the_result_exits_5(tmp_path, capsys, csv_log, m
     ],
 )
 def test_identify_refuses_inconsistent_options(tmp_path, capsys, options, message):
-    with pytest.raises(SystemExit) as exit_:
-        identify_main(["log.csv", *options])
-    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert exit_status(identify_main, ["log.csv", *options]) == 2
+    assert message in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -144,20 +143,20 @@ def test_identify_refuses_inconsistent_options(tmp_path, capsys, options, messag
 )
 def test_tuner_checks_the_robot_loop_settings(settings, message):
     with pytest.raises(ValueError, match=message):
-        TuneConfig(out="x", **settings).checked()
+        TuneConfig.of(out="x", **settings).checked()
 
 
 @pytest.mark.slow
 def test_a_bag_is_identified_from_the_command_line(tmp_path):
-    paper = figure_eight(paper_scenario())
-    truth = paper._replace(robot=paper.robot.scaled_inertia(1.3))
-    log = log_from_trajectory(simulate(Gains.paper(), truth, dt=1e-3, t_final=6.0), seed=0)
+    log = log_from_trajectory(
+        simulate(Gains.paper(), logged_scenario(), dt=1e-3, t_final=6.0), seed=0
+    )
     write_bag(log, tmp_path / "run", version=2, storage="mcap")
     save_scenario(figure_eight(guess_scenario()), tmp_path / "base.json")
     out = tmp_path / "id"
     argv = [str(tmp_path / "run"), "--base", str(tmp_path / "base.json"), "--out", str(out)]
     assert identify_main(argv) == 0  # a passing fit
-    found = json.loads((out / "identified.json").read_text())
+    found = read_json(out / "identified.json")
     assert found["verdict"] == {"failed": False, "causes": [], "advice": "", "notes": []}
     assert found["robot_stderr"]["m_g"] > 0 and found["robot_stderr"]["i_d"] is None
     assert abs(found["robot"]["m_g"] - 13.0) <= 4 * found["robot_stderr"]["m_g"]
@@ -175,7 +174,7 @@ def test_the_tuner_tunes_for_an_identified_scenario_and_exports(tmp_path):
         "spread": {"robot.m_g": {"kind": "Positive", "stderr": 0.5}},
     }
     (tmp_path / "identified.json").write_text(json.dumps(identified))
-    config = TuneConfig(
+    config = TuneConfig.of(
         scenario=str(tmp_path / "identified.json"),
         iterations=2,
         batch_size=1,
@@ -207,9 +206,9 @@ def _scenario_dict():
 def test_cotuning_runs_end_to_end(tmp_path):
     from experiments.cotune import main
 
-    Gains.paper().save(tmp_path / "default.json")
+    default = paper_gains_file(tmp_path / "default.json")
     argv = ["--deployments", "2", "--iterations", "1", "--t-final", "4", "--dt", "1e-3"]
-    argv += ["--default-gains", str(tmp_path / "default.json"), "--out", str(tmp_path / "co")]
+    argv += ["--default-gains", str(default), "--out", str(tmp_path / "co")]
     result = main(argv)
     assert [row["deployment"] for row in result["deployments"]] == [1, 2]
     assert set(result["references"]) == {"Gains.paper()", "default tuner", "oracle"}

@@ -20,13 +20,12 @@ from tuning.objective import (
     Batch,
     Floors,
     Objective,
-    RolloutSettings,
     Weights,
     batch_costs,
     normalised_terms,
     scenario_scores,
 )
-from wmrjax import CostConfig, Gains, SampleRanges, gain_space, sample_scenarios
+from wmrjax import CostConfig, Gains, Robust, SampleRanges, Settings, gain_space, sample_scenarios
 from wmrjax.model.scenario import slip_at
 
 TINY = [  # a run of seconds: 2 scenarios a step, 2.5 s rollouts
@@ -40,7 +39,7 @@ def test_adversarial_needs_the_gradient_tuner():
     with pytest.raises(ValueError, match="--robust adversarial needs --method gradient"):
         TuneConfig(robust="adversarial", method="cmaes").checked()
     with pytest.raises(ValueError, match="--adversary-share"):
-        TuneConfig(robust="adversarial", adversary_share=1.5).checked()
+        TuneConfig.of(robust="adversarial", adversary_share=1.5).checked()
 
 
 @pytest.mark.slow
@@ -48,17 +47,17 @@ def test_the_attack_raises_every_score_within_the_box():
     pool = sample_scenarios(jax.random.PRNGKey(0), 3)
     pool = pool._replace(slip=pool.slip._replace(t_on=jnp.full(3, 0.5)))  # on inside 3 s
     adversary = slip_adversary(pool, SampleRanges(), steps=3, step_size=0.1)
-    settings = RolloutSettings(dt=5e-3, t_final=3.0)
     cost = CostConfig(error_start=1.0, settle=2.0)
-    objective = Objective(cost, settings, Weights(), Floors(), gain_space())
-    reference = batch_costs(Gains.paper(), pool, cost, settings)
+    settings = Settings(dt=5e-3, t_final=3.0, cost=cost)
+    objective = Objective(Robust(), settings, Weights(), Floors(), gain_space())
+    reference = batch_costs(Gains.paper(), pool, Robust(), settings)
     batch = Batch(pool, reference)
     points0 = starting_points(adversary, pool)
     theta = objective.space.to_vector(Gains.paper())
     moved = np.asarray(jax.jit(lambda p: attack(theta, batch, p, objective, adversary))(points0))
 
     def scores(points):
-        costs = batch_costs(Gains.paper(), attacked(adversary, points, pool), cost, settings)
+        costs = batch_costs(Gains.paper(), attacked(adversary, points, pool), Robust(), settings)
         terms = normalised_terms(costs, reference, settings.t_final, objective.floors)
         return np.asarray(scenario_scores(terms, robust_weights(objective.weights)))
 

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import assert_finite, flat
 
 import wmrjax as w
 from wmrjax.control.kinematic_law import (
@@ -13,9 +14,9 @@ from wmrjax.control.kinematic_law import (
     velocity_command,
     velocity_command_and_rate,
 )
-from wmrjax.control.saturation import SATURATIONS
 from wmrjax.model.kinematics import heading, pose_rate
 from wmrjax.model.signals import TargetState, signals_at
+from wmrjax.registry import SATURATIONS
 
 
 @pytest.mark.parametrize("name", sorted(SATURATIONS))
@@ -100,8 +101,7 @@ def test_braking_speed_is_sqrt_2aC_and_infinite_without_a_limit():
     model = w.torque_limited(w.paper_scenario(), limit=20.0).estimate
     assert braking_speed(model) == pytest.approx(3.2616, rel=1e-4)  # as docs/model.md says
     assert braking_speed(w.paper_scenario().estimate) == np.inf
-    grads = jax.grad(braking_speed)(w.paper_scenario().estimate)  # no inf·0 without a limit
-    assert all(np.isfinite(g) for g in jax.tree.leaves(grads))
+    assert_finite(jax.grad(braking_speed)(w.paper_scenario().estimate))  # no inf·0 unlimited
 
 
 def test_bounded_feedback_is_the_identity_near_zero_and_stays_under_the_limit():
@@ -131,7 +131,7 @@ def test_adaptation_weight_fades_out_smoothly_as_the_bound_binds():
     assert adaptation_weight(jnp.array([1e6, 0.0]), jnp.inf) == 1.0
 
 
-@pytest.mark.parametrize("kinematic_law", ["paper", "point"])
+@pytest.mark.parametrize("kinematic_law", [w.TargetLaw(), w.LookAheadLaw()], ids=["paper", "point"])
 def test_bounded_command_derivative_is_exact_where_the_bound_binds(kinematic_law):
     scenario = w.torque_limited(w.paper_scenario(), limit=20.0)
     gains, model = w.Gains.paper(), scenario.estimate
@@ -187,8 +187,7 @@ def test_bounded_gradients_are_finite_in_the_model_without_a_limit():
         )
         return costs.loss
 
-    grads = jax.grad(loss)(scenario.estimate)
-    assert all(np.isfinite(g) for g in jax.tree.leaves(grads))
+    assert_finite(jax.grad(loss)(scenario.estimate))
 
 
 def test_bounded_command_keeps_the_approach_short_of_the_target_at_20_Nm():
@@ -238,9 +237,8 @@ def test_gradients_are_finite_through_saturated_stretches(saturation, adaptation
         )
         return costs.loss
 
-    grads = jax.jacfwd(loss)(w.Gains.paper())  # forward mode, as the tuner
-    flat = np.concatenate([np.ravel(g) for g in grads])
-    assert np.all(np.isfinite(flat)) and np.abs(flat).max() > 0
+    grads = flat(jax.jacfwd(loss)(w.Gains.paper()))  # forward mode, as the tuner
+    assert np.all(np.isfinite(grads)) and np.abs(grads).max() > 0
 
 
 def test_the_controller_scales_to_its_model_and_the_plant_clips_to_the_robot():

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import assert_trees_equal
 
 from wmrjax import SampleRanges, paper_scenario, sample_scenarios, scenario_at, stack_scenarios
 from wmrjax.model.robot import INERTIAL_FIELDS
@@ -82,17 +83,13 @@ def test_sample_scenarios_shapes_ranges_and_determinism():
     # the defaults cover what users test: 1.5x the paper's slips, windows that stop in 20 s
     assert ranges.long_amp[1] >= 1.5 * 2.0 and ranges.lateral[1] >= 1.5 * 0.5
     assert 0.3 < np.mean(np.asarray(batch.slip.t_off) < 20.0) < 0.7
-    again = sample_scenarios(jax.random.PRNGKey(3), n)
-    for a, b in zip(jax.tree.leaves(batch), jax.tree.leaves(again), strict=True):
-        np.testing.assert_array_equal(a, b)
+    assert_trees_equal(sample_scenarios(jax.random.PRNGKey(3), n), batch)
 
 
 def test_stack_and_index_roundtrip():
     sc = paper_scenario()
     batch = stack_scenarios([sc, sc])
-    back = scenario_at(batch, 1)
-    for a, b in zip(jax.tree.leaves(back), jax.tree.leaves(sc), strict=True):
-        np.testing.assert_array_equal(a, b)
+    assert_trees_equal(scenario_at(batch, 1), sc)
 
 
 def _windowed(ramp):

@@ -2,10 +2,10 @@
 
 import json
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import assert_trees_equal
 
 from wmrjax import paper_scenario, with_knots
 from wmrjax.io.scenario_file import (
@@ -16,14 +16,6 @@ from wmrjax.io.scenario_file import (
 )
 
 
-def _same(a, b) -> bool:
-    if jax.tree.structure(a) != jax.tree.structure(b):
-        return False
-    return all(
-        np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
-    )
-
-
 @pytest.mark.parametrize("knots", [False, True])
 def test_round_trip_is_exact(tmp_path, knots):
     scenario = paper_scenario()
@@ -32,7 +24,7 @@ def test_round_trip_is_exact(tmp_path, knots):
     save_scenario(scenario, tmp_path / "s.json")
     text = (tmp_path / "s.json").read_text()
     assert "Infinity" not in text  # strict JSON: t_off = +inf is written "inf"
-    assert _same(load_scenario(tmp_path / "s.json"), scenario)
+    assert_trees_equal(load_scenario(tmp_path / "s.json"), scenario)
 
 
 def test_optional_fields_take_their_defaults():

@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+from helpers import assert_trees_close, with_slip
 
 import wmrjax as w
 from wmrjax._infra.fusion import materialize
@@ -40,15 +41,15 @@ def test_advanced_node_signals_are_the_signals_at_the_nodes_over_a_block():
         k = first + i
         for nodes, t in ((start, k * dt), (middle, (k + 0.5) * dt), (end, (k + 1) * dt)):
             want = w.signals_at(sc, jnp.asarray(t))
-            for a, b in zip(jax.tree.leaves(nodes), jax.tree.leaves(want), strict=True):
-                np.testing.assert_allclose(a[i], b, rtol=1e-13, atol=1e-13)
+            got = jax.tree.map(lambda x, i=i: x[i], nodes)
+            assert_trees_close(got, want, rtol=1e-13, atol=1e-13)
 
 
 def test_advanced_node_signals_have_the_exact_derivative_in_the_frequencies():
     sc, dt, first = w.paper_scenario(), 1e-3, 3000
 
     def last_end(freq, exact: bool):
-        s = sc._replace(slip=sc.slip._replace(freq=freq))
+        s = with_slip(sc, freq=freq)
         t = (first + BLOCK_STEPS) * dt
         u = (
             w.signals_at(s, jnp.asarray(t))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import wmrjax as w
-from wmrjax.identification.identify import draws_around
+from wmrjax.identification.spread import draws_around
 from wmrjax.params.space import DOMAINS
 
 

@@ -15,7 +15,7 @@ from experiments import pareto
 from tuning import harness, optimize
 from tuning.evaluation import METRICS, named_scenarios
 from tuning.gradient import loss_and_grad
-from tuning.objective import Batch, Floors, Objective, RolloutSettings, Weights, batch_costs
+from tuning.objective import Batch, Floors, Objective, Weights, batch_costs
 from wmrjax import CostConfig, Gains, RobotParams, sample_scenarios
 
 TINY = [
@@ -172,10 +172,10 @@ def test_forward_and_reverse_gradients_agree():
     theta = (
         w.gain_space().to_vector(Gains.paper()) + 0.1
     )  # away from the reference: every term moves
-    settings = RolloutSettings(dt=1e-3, t_final=2.5)
     cost = CostConfig(error_start=1.0, settle=1.5)
-    objective = Objective(cost, settings, Weights(), Floors(), w.gain_space())
-    batch = Batch(scenarios, batch_costs(Gains.paper(), scenarios, cost, settings))
+    settings = w.Settings(dt=1e-3, t_final=2.5, cost=cost)
+    objective = Objective(w.Robust(), settings, Weights(), Floors(), w.gain_space())
+    batch = Batch(scenarios, batch_costs(Gains.paper(), scenarios, w.Robust(), settings))
     (v_rev, _), g_rev = jax.jit(loss_and_grad(objective, "rev"))(theta, batch)
     (v_fwd, _), g_fwd = jax.jit(loss_and_grad(objective, "fwd"))(theta, batch)
     np.testing.assert_allclose(v_fwd, v_rev, rtol=1e-12)
@@ -184,10 +184,7 @@ def test_forward_and_reverse_gradients_agree():
 
 
 def test_the_cli_choices_are_the_librarys():
-    from wmrjax.control.kinematic_law import KINEMATIC_LAWS
-    from wmrjax.control.robust import ADAPTATIONS
-    from wmrjax.control.saturation import SATURATIONS
-    from wmrjax.model.plants import PLANTS
+    from wmrjax.registry import ADAPTATIONS, KINEMATIC_LAWS, PLANTS, SATURATIONS
 
     parser = optimize.build_parser()
     library = {
@@ -207,23 +204,27 @@ def test_nulls_in_a_config_file_mean_the_defaults_that_depend_on_the_limit(tmp_p
     config.write_text(json.dumps({**nulls, "torque_limit": 40}))
     args = optimize.parse_args(["--config", str(config)])
     assert args.torque_limit == 40
-    assert (args.adaptation, args.kinematic_law, args.weight_stiffness) == ("bounded", "point", 1.0)
+    assert (args.adaptation, args.kinematic_law, args.weights.stiffness) == (
+        "bounded",
+        "point",
+        1.0,
+    )
     config.write_text(json.dumps(nulls))
     args = optimize.parse_args(["--config", str(config)])
     assert (args.adaptation, args.kinematic_law) == ("paper", "paper")
-    assert args.weight_stiffness == Weights().stiffness
+    assert args.weights.stiffness == Weights().stiffness
 
 
 def test_config_file_sets_defaults_that_flags_override(tmp_path):
     config = tmp_path / "run.json"
     config.write_text(json.dumps({"t_final": 20.0, "batch_size": 16, "ranges": {"t_on": [1, 8]}}))
     args = optimize.parse_args(["--config", str(config), "--batch-size", "4"])
-    assert args.t_final == 20.0 and args.batch_size == 4 and args.iterations == 40
+    assert args.t_final == 20.0 and args.data.batch_size == 4 and args.optimizer.iterations == 40
     config.write_text(json.dumps({"out": str(tmp_path / "old-run")}))
-    assert optimize.parse_args(["--config", str(config)]).out is None  # never reuse a run's dir
+    assert optimize.parse_args(["--config", str(config)]).output.out is None  # never reuse
     config.write_text(json.dumps({"t_final": 20.0, "batch_size": 16, "ranges": {"t_on": [1, 8]}}))
     args = optimize.parse_args(["--config", str(config), "--batch-size", "4"])
-    assert args.ranges["t_on"] == [1.0, 8.0] and args.ranges["long_amp"] == [0.5, 3.0]
+    assert args.data.ranges["t_on"] == [1.0, 8.0] and args.data.ranges["long_amp"] == [0.5, 3.0]
 
 
 def _write(path, text):
@@ -312,8 +313,8 @@ def test_the_run_under_20_Nm_keeps_every_heldout_target(tmp_path):
 
 
 def test_report_and_dt_check_survive_metrics_undefined_on_every_scenario():
+    from tuning.dt_check import dt_check
     from tuning.evaluation import compare
-    from tuning.run import _dt_check
 
     def metrics(scale):  # two scenarios that both diverged before the settled window
         row = {m: np.array([1.0, 2.0]) * scale for m in METRICS}
@@ -326,7 +327,7 @@ def test_report_and_dt_check_survive_metrics_undefined_on_every_scenario():
     fine = compare(["a", "b"], metrics(1.0), metrics(1.01))["average"]
     assert np.isnan(coarse["max_error_settled"]["after"])
     assert np.isnan(coarse["tracking_error"]["change"])  # 0 before: no relative change
-    check = _dt_check(coarse, fine)
+    check = dt_check(coarse, fine)
     assert np.isnan(check["relative_change"]["max_error_settled"])
     assert check["relative_change"]["tracking_error"] == 0.0
     assert check["worst"] in METRICS and check["relative_change"][check["worst"]] == pytest.approx(
@@ -336,7 +337,8 @@ def test_report_and_dt_check_survive_metrics_undefined_on_every_scenario():
 
 
 def test_compare_tuners_times_each_best_within_the_tolerance_and_reached():
-    from tuning.run import REACH_TOLERANCE, _format_comparison, compare_tuners
+    from tuning.comparison import REACH_TOLERANCE, compare_tuners
+    from tuning.report import format_comparison
 
     def rows(*points):  # (held-out loss, seconds) at successive evaluations
         return [
@@ -358,7 +360,7 @@ def test_compare_tuners_times_each_best_within_the_tolerance_and_reached():
     assert c["own_best_at"]["cmaes"]["within_tolerance"]["iteration"] == 1  # 10.60 ≤ 10.608
     assert c["own_best_at"]["cmaes"]["reached"]["iteration"] == 2
     assert c["own_best_at"]["gradient"]["reached"]["elapsed_s"] == 20.0
-    lines = [line.strip() for line in _format_comparison(c).splitlines()]
+    lines = [line.strip() for line in format_comparison(c).splitlines()]
     assert "cmaes to gradient's best: within 2 %: 30.0 s (iteration 2); reached: never" in lines
 
 
@@ -374,9 +376,9 @@ def _report(before: float, after: float, diverged=(False, False)):
 
 
 def test_the_per_scenario_table_puts_each_header_over_its_values():
-    from tuning.run import _format_scenarios
+    from tuning.report import format_scenarios
 
-    header, first = _format_scenarios(_report(1.0, 2.0)).splitlines()[1:3]
+    header, first = format_scenarios(_report(1.0, 2.0)).splitlines()[1:3]
     assert header.split()[0] == "scenario" and first.split()[0] == "paper"
     # each cell is 22 wide, one space apart, after the 18-wide name column; each header
     # word sits inside the columns of its cell
@@ -388,7 +390,7 @@ def test_the_per_scenario_table_puts_each_header_over_its_values():
 
 def test_the_tuner_falls_back_when_it_ends_worse_than_it_started():
     from tuning.harness import Best
-    from tuning.run import select
+    from tuning.selection import select
 
     kept = select(9.0, 10.0, Best(5, "theta5", 8.0))
     assert kept["returned"] == "final" and not kept["fallback"]
@@ -402,18 +404,18 @@ def test_the_tuner_falls_back_when_it_ends_worse_than_it_started():
 
 
 def test_worse_metrics_name_every_mean_that_rose_and_more_divergences():
-    from tuning.run import _warnings, worse_metrics
+    from tuning.selection import warning_lines, worse_metrics
 
     assert worse_metrics(_report(1.0, 0.9)) == {}
     worse = worse_metrics(_report(1.0, 1.1, diverged=(True, False)))
     assert set(worse) == {*METRICS, "diverged"} and worse["diverged"] == 1
     assert worse["rms_torque"] == pytest.approx(0.1)
-    lines = _warnings("gradient", {"fallback": False}, worse)
+    lines = warning_lines("gradient", {"fallback": False}, worse)
     assert len(lines) == 1 and "rms_torque (+10.0 %)" in lines[0] and "diverged (+1" in lines[0]
 
 
 def test_the_exit_status_tells_a_script_that_the_tuner_ended_worse():
-    from tuning.run import WORSE_THAN_START
+    from tuning.selection import WORSE_THAN_START
 
     assert optimize.exit_status({"worse_than_start": False}) == 0
     assert optimize.exit_status({"worse_than_start": True}) == WORSE_THAN_START == 3
@@ -501,7 +503,7 @@ def test_the_command_line_is_the_config_and_a_default_is_written_once():
     expected = TuneConfig().with_presets()
     for name in FIELDS:
         if name != "ranges":
-            assert getattr(parsed, name) == getattr(expected, name), name
+            assert parsed.setting(name) == expected.setting(name), name
     parser = optimize.build_parser()
     dests = {a.dest for a in parser._actions}
     assert {n for n, f in FIELDS.items() if f.metadata["cli"]} <= dests
@@ -518,22 +520,127 @@ def test_a_saved_config_is_versioned_and_an_old_one_migrated(tmp_path, capsys):
     (tmp_path / "config.json").write_text(json.dumps(old))
     config = optimize.parse_args(["--resume", "--out", str(tmp_path)])
     assert config.version == VERSION and config.controller == "robust"
-    assert config.kinematic_law == "paper" and config.weight_no_worse == 0.0  # as they ran
+    assert config.kinematic_law == "paper" and config.weights.no_worse == 0.0  # as they ran
     (tmp_path / "config.json").write_text(json.dumps({**old, "version": VERSION + 1}))
     with pytest.raises(SystemExit):
         optimize.parse_args(["--resume", "--out", str(tmp_path)])
     assert "newer than this wmrjax reads" in capsys.readouterr().err
 
 
+# the config.json of a run of the code before the sub-configs (flat, version 2), with a
+# few settings off their defaults
+OLD_CONFIG_JSON = {
+    **{"controller": "robust", "method": "gradient", "iterations": 60, "batch_size": 8},
+    **{"pool_size": 64, "heldout_size": 16, "seed": 3, "heldout_seed": None},
+    **{"learning_rate": 0.1, "lr_final": 0.1, "clip_norm": 1.0, "average_fraction": 0.75},
+    **{"robust": "none", "adversary_steps": 2, "adversary_step_size": 0.05},
+    **{"adversary_share": 0.25, "weight_transient": 3.0, "weight_tracking": 1.5},
+    **{"weight_settled": 1.0, "weight_rms_torque": 3.5, "weight_peak_torque": 2.0},
+    **{"weight_divergence": 20.0, "weight_worst": 0.5, "weight_worst_fraction": 0.25},
+    **{"weight_no_worse": 30.0, "weight_stiffness": 0.3, "error_start": 3.0, "settle": 10.0},
+    "barrier_width": 0.1,
+    "ranges": {
+        **{"long_amp": [0.5, 3.0], "long_freq": [0.3, 1.2], "lateral": [-0.75, 0.75]},
+        **{"t_on": [1.0, 8.0], "slip_duration": [4.0, 30.0], "slip_ramp": [0.0, 0.5]},
+        **{"dist_bias": [1.0, 4.0], "dist_amp": [0.0, 1.5], "dist_freq": [0.2, 1.0]},
+        **{"estimate_factor": [0.5, 1.2], "target_speed": [0.3, 0.8]},
+        **{"target_heading": [0.0, 0.9], "target_curve_amp": [0.0, 0.8]},
+        **{"target_curve_freq": [0.2, 0.6], "heading0": [-0.5, 0.5]},
+    },
+    **{"scenario": None, "accept_failed_identification": False, "scenario_spread": 1.0},
+    **{"export": "yaml", "ros_node": "wmrjax_controller", "t_final": 20.0, "dt": 0.001},
+    **{"torque_limit": None, "adaptation": "paper", "kinematic_law": "paper"},
+    **{"saturation": "hard", "plant": "paper", "fixed_batch": False, "grad_mode": "rev"},
+    **{"init_gains": None, "bounds": True, "eval_every": 5, "checkpoint_every": 10},
+    **{"cmaes_generations": 30, "cmaes_sigma": 0.4, "cmaes_popsize": None, "float32": False},
+    **{"plots": False, "compile_cache": True, "out": "/elsewhere/old-run", "version": 2},
+}
+
+
+def test_a_flat_config_json_of_the_old_format_resumes_into_the_sub_configs(tmp_path):
+    (tmp_path / "config.json").write_text(json.dumps(OLD_CONFIG_JSON))
+    config = optimize.read_config(["--resume", "--out", str(tmp_path)])
+    assert config.optimizer.iterations == 60 and config.optimizer.grad_mode == "rev"
+    assert config.data.seed == 3 and config.data.ranges["t_on"] == [1.0, 8.0]
+    assert config.weights.tracking == 1.5 and config.cmaes.sigma == 0.4
+    assert config.output.export == "yaml" and not config.output.plots
+    assert config.output.out == str(tmp_path)  # the run's directory, wherever it moved
+    # written again, it is the same file: the same keys in the same order
+    again = config.to_dict()
+    assert list(again) == list(OLD_CONFIG_JSON)
+    assert again == {**OLD_CONFIG_JSON, "out": str(tmp_path)}
+    assert optimize.read_config(["--config", str(tmp_path / "config.json")]).output.out is None
+
+
+def _argv(settings: dict) -> list[str]:
+    """The command line that gives these settings (flat names) off their defaults."""
+    from tuning.config import FIELDS, flag
+
+    argv = []
+    for name, value in settings.items():
+        is_switch = type(FIELDS[name].default) is bool
+        argv += [flag(name)] if is_switch else [flag(name), str(value)]
+    return argv
+
+
+# a value off the default for every option, and the options it needs beside it
+OFF_DEFAULT = {
+    **{"controller": "fl", "method": "both", "iterations": 7, "batch_size": 3, "pool_size": 9},
+    **{"heldout_size": 2, "seed": 4, "heldout_seed": 5, "learning_rate": 0.2, "lr_final": 0.5},
+    **{"clip_norm": 2.0, "average_fraction": 0.5, "robust": "adversarial"},
+    **{"adversary_steps": 3, "adversary_step_size": 0.1, "adversary_share": 0.5},
+    **{"weight_transient": 1.0, "weight_tracking": 1.5, "weight_settled": 2.0},
+    **{"weight_rms_torque": 1.0, "weight_peak_torque": 1.0, "weight_divergence": 5.0},
+    **{"weight_worst": 0.25, "weight_worst_fraction": 0.5, "weight_no_worse": 10.0},
+    **{"weight_stiffness": 2.0, "error_start": 2.0, "settle": 5.0, "barrier_width": 0.2},
+    **{"scenario": "s.json", "accept_failed_identification": True, "scenario_spread": 2.0},
+    **{"export": "yaml", "ros_node": "node", "t_final": 10.0, "dt": 0.002},
+    **{"torque_limit": 20.0, "adaptation": "bounded", "kinematic_law": "point"},
+    **{"saturation": "smooth", "plant": "lagrangian", "fixed_batch": True, "grad_mode": "rev"},
+    **{"init_gains": "g.json", "bounds": False, "eval_every": 3, "checkpoint_every": 0},
+    **{"cmaes_generations": 4, "cmaes_sigma": 0.5, "cmaes_popsize": 6, "float32": True},
+    **{"plots": False, "out": "dir"},
+}
+NEEDS = {
+    "accept_failed_identification": {"scenario": "s.json"},
+    "adaptation": {"torque_limit": 20.0},
+    "saturation": {"torque_limit": 20.0},
+}
+
+
+def test_every_option_sets_its_own_field_of_a_sub_config_and_back():
+    import dataclasses
+
+    from tuning.config import FIELDS, PLACES, SUBCONFIGS, TuneConfig
+
+    on_cli = {name for name, field in FIELDS.items() if field.metadata["cli"]}
+    assert set(OFF_DEFAULT) == on_cli
+    for part, kind in SUBCONFIGS.items():  # every field of a sub-config has one flat name
+        for field in dataclasses.fields(kind):
+            assert PLACES[kind.PREFIX + field.name] == (part, field.name)
+    defaults = optimize.read_config([])
+    for name, value in OFF_DEFAULT.items():
+        given = {**NEEDS.get(name, {}), name: value}
+        config = optimize.read_config(_argv(given))
+        part, leaf = PLACES[name]
+        assert getattr(config if part is None else getattr(config, part), leaf) == value, name
+        assert config == defaults.replace(**given), name  # and nothing else
+        changed = {n: config.setting(n) for n in on_cli if config.setting(n) != defaults.setting(n)}
+        assert changed == given and optimize.read_config(_argv(changed)) == config  # back
+        assert TuneConfig.of(**config.to_dict()) == config  # config.json holds all of it
+    with pytest.raises(TypeError, match="unknown settings \\['t_finl'\\]"):
+        TuneConfig.of(t_finl=2.0)
+
+
 def test_a_config_checks_itself_and_names_the_option():
     from tuning.config import TuneConfig
 
     with pytest.raises(ValueError, match="--iterations must be finite and > 0"):
-        TuneConfig(iterations=0).checked()
+        TuneConfig.of(iterations=0).checked()
     with pytest.raises(ValueError, match="--saturation smooth needs --torque-limit"):
         TuneConfig(saturation="smooth").checked()
     checked = TuneConfig(torque_limit=20.0, t_final=8.0).checked()
-    assert checked.settle == 4.0 and checked.adaptation == "bounded" and checked.ranges
+    assert checked.settle == 4.0 and checked.adaptation == "bounded" and checked.data.ranges
 
 
 @pytest.mark.slow
@@ -542,7 +649,7 @@ def test_tune_is_a_library_function_on_the_users_objects(tmp_path):
     from tuning.run import tune
 
     jax.config.update("jax_enable_x64", True)
-    config = TuneConfig(
+    config = TuneConfig.of(
         iterations=2,
         batch_size=2,
         pool_size=2,

@@ -14,7 +14,8 @@ from tuning import optimize
 from tuning.cli import EXIT_HELP, OutputDirError, output_dir
 from tuning.config import OBJECT, TuneConfig, from_dict
 from tuning.preflight import box_warnings, preflight, recorded
-from tuning.run import RUN_FILES, _format_scenarios
+from tuning.report import format_scenarios
+from tuning.run import RUN_FILES
 
 PID = (
     str(Path(__file__).parents[1] / "docs" / "examples" / "pid_feedforward.py") + ":PIDFeedforward"
@@ -97,7 +98,7 @@ def test_a_non_empty_out_is_refused_and_overwrite_removes_only_a_runs_files(tmp_
 def test_tune_does_not_run_silently_in_float32(tmp_path):
     from tuning.run import tune
 
-    config = TuneConfig(out=str(tmp_path / "run"))
+    config = TuneConfig.of(out=str(tmp_path / "run"))
     jax.config.update("jax_enable_x64", False)
     try:
         with pytest.raises(ValueError, match='jax.config.update\\("jax_enable_x64", True\\)'):
@@ -105,7 +106,7 @@ def test_tune_does_not_run_silently_in_float32(tmp_path):
     finally:
         jax.config.update("jax_enable_x64", True)
     with pytest.raises(ValueError, match="config.float32 is True but jax_enable_x64 is on"):
-        tune(dataclasses.replace(config, float32=True), w.Robust())
+        tune(config.replace(float32=True), w.Robust())
     assert not (tmp_path / "run").exists()
 
 
@@ -119,7 +120,7 @@ def test_config_json_records_the_objects_that_ran():
     )
     assert (fl.controller, fl.plant, fl.saturation) == ("fl", "lagrangian", "smooth")
     assert (fl.adaptation, fl.kinematic_law) == (None, "point")  # FL has no adaptation
-    pid = recorded(dataclasses.replace(config, controller=PID), _pid(), w.PaperPlant(), None)
+    pid = recorded(config.replace(controller=PID), _pid(), w.PaperPlant(), None)
     assert pid.controller == PID and pid.adaptation is None and pid.kinematic_law is None
     printed = recorded(config, w.Robust(layers="paper"), w.PaperPlant(), w.HardSaturation())
     assert printed.controller == OBJECT + repr(w.Robust(layers="paper"))
@@ -139,8 +140,8 @@ def test_the_star_after_a_scenario_name_is_explained():
     row = {m: {"before": 1.0, "after": 1.0} for m in ("transient_error",)}
     report = {"per_scenario": {"slip_x1.8*": {**row, "diverged": {"after": False}}}}
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr("tuning.run.METRICS", ("transient_error",))
-        text = _format_scenarios(report)
+        patch.setattr("tuning.report.METRICS", ("transient_error",))
+        text = format_scenarios(report)
     assert (
         text.splitlines()[-1] == "  * a named scenario outside the ranges of wmrjax.SampleRanges()"
     )
@@ -165,7 +166,7 @@ def test_a_failed_step_after_the_run_loses_nothing_and_exits_5(tmp_path, monkeyp
     def broken(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr("tuning.run.plot_losses", broken)
+    monkeypatch.setattr("tuning.after_run.plot_losses", broken)
     result = optimize.main(
         [*TINY, "--controller", PID, "--quiet", "--overwrite", "--out", str(out)]
     )
@@ -201,10 +202,10 @@ def test_a_failed_identification_is_refused_unless_accepted(tmp_path, capsys):
     err = _usage_error(capsys, [*TINY, "--scenario", str(path), "--out", str(out)])
     assert "is a failed identification (on the box: robot.m_g = 0.1)" in err
     assert "--accept-failed-identification" in err and not out.exists()
-    accepted = TuneConfig(scenario=str(path), accept_failed_identification=True)
+    accepted = TuneConfig.of(scenario=str(path), accept_failed_identification=True)
     preflight(accepted, w.Robust(), w.Gains.paper())  # taken as the user says
     with pytest.raises(ValueError, match="--accept-failed-identification needs --scenario"):
-        TuneConfig(accept_failed_identification=True).checked()
+        TuneConfig.of(accept_failed_identification=True).checked()
 
 
 def test_a_tool_refuses_a_controller_it_cannot_roll_out_before_writing(tmp_path, capsys):
@@ -230,7 +231,7 @@ def test_an_accepted_failed_identification_is_said_in_a_warning(tmp_path):
 
     path = tmp_path / "identified.json"
     path.write_text(json.dumps({"verdict": {"failed": True, "causes": ["x 5.07"]}}))
-    config = TuneConfig(scenario=str(path), accept_failed_identification=True)
+    config = TuneConfig.of(scenario=str(path), accept_failed_identification=True)
     assert accepted_failure(config) == [
         f"--scenario {path} is a failed identification (x 5.07): tuned for all the same, as "
         "--accept-failed-identification asks"

@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import with_slip
 
 import wmrjax as w
 
@@ -38,7 +39,7 @@ def test_bad_timing(dt, t_final, name):
 
 def test_nan_or_inf_in_scenario_names_the_field():
     sc = w.paper_scenario()
-    bad = sc._replace(slip=sc.slip._replace(amp=jnp.array([math.nan, 0.0, 0.0])))
+    bad = with_slip(sc, amp=jnp.array([math.nan, 0.0, 0.0]))
     with pytest.raises(ValueError, match="slip.amp"):
         w.simulate(w.Gains.paper(), bad, t_final=0.01)
     bad = sc._replace(disturbance=sc.disturbance._replace(bias=jnp.array([math.inf, 0.0])))
@@ -152,8 +153,7 @@ def test_batch_and_single_scenarios_point_to_the_right_function():
 
 
 def test_negative_ramp_is_refused():
-    sc = w.paper_scenario()
-    bad = sc._replace(slip=sc.slip._replace(ramp=jnp.asarray(-0.1)))
+    bad = with_slip(w.paper_scenario(), ramp=jnp.asarray(-0.1))
     with pytest.raises(ValueError, match="slip.ramp"):
         w.tracking_cost(w.Gains.paper(), bad, t_final=0.01)
 

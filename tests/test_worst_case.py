@@ -8,11 +8,21 @@ import numpy as np
 import optax
 import pytest
 
-from wmrjax import CostConfig, Gains, ParamSpace, Robust, paper_scenario, rollout, with_knots
+from wmrjax import (
+    CostConfig,
+    Gains,
+    ParamSpace,
+    Robust,
+    Settings,
+    paper_scenario,
+    rollout,
+    with_knots,
+)
 from wmrjax.model.checks import check_scenario
 from wmrjax.model.scenario import slip_at
 from wmrjax.params.space import Real
-from wmrjax.search.scenario_space import SLIP_BOX, SPACES, ScenarioSpace, knot_box, paper_box
+from wmrjax.registry import SPACES
+from wmrjax.search.scenario_space import SLIP_BOX, ScenarioSpace, knot_box, paper_box
 from wmrjax.search.worst_case import (
     Attack,
     SearchResult,
@@ -25,7 +35,7 @@ from wmrjax.search.worst_case import (
     random_search,
 )
 
-SHORT = dict(dt=5e-3, t_final=3.0)
+SHORT = Settings(dt=5e-3, t_final=3.0, cost=CostConfig(error_start=1.0))
 
 
 def test_paper_box_holds_the_papers_slips():
@@ -94,11 +104,10 @@ def test_knots_are_c1_and_their_rate_is_exact():
 @pytest.mark.slow
 def test_knot_scenario_is_differentiable_and_checked():
     space = knot_box(count=4, step=1.0)
-    attack = Attack("ise", Robust(), Gains.paper(), cost=CostConfig(error_start=1.0), **SHORT)
+    attack = Attack("ise", Robust(), Gains.paper(), SHORT)
 
     def ise(theta):
-        cost = rollout(Robust(), Gains.paper(), space.scenario(theta), cost=attack.cost, **SHORT)
-        return cost.error
+        return rollout(Robust(), Gains.paper(), space.scenario(theta), attack.settings).costs.error
 
     grad = jax.grad(ise)(space.origin() + 0.3)
     assert np.all(np.isfinite(grad)) and np.any(grad != 0)
@@ -112,11 +121,11 @@ def test_knot_scenario_is_differentiable_and_checked():
 @pytest.mark.slow
 def test_a_divergence_is_the_worst_value():
     space = paper_box()
-    attack = Attack("ise", Robust(), Gains.paper(), cost=CostConfig(error_start=1.0), **SHORT)
+    attack = Attack("ise", Robust(), Gains.paper(), SHORT)
     thetas = space.sample(jax.random.PRNGKey(0), 2)
     scenarios = jax.vmap(space.scenario)(thetas)
     far = scenarios._replace(pose0=scenarios.pose0.at[0, :2].set(jnp.array([4.0, -0.5])))
-    costs = jax.vmap(lambda s: rollout(Robust(), Gains.paper(), s, cost=attack.cost, **SHORT))(far)
+    costs = jax.vmap(lambda s: rollout(Robust(), Gains.paper(), s, attack.settings).costs)(far)
     value, surrogate = attack_scores(costs, attack)
     assert bool(costs.diverged[0]) and not bool(costs.diverged[1])
     assert value[0] == np.inf and np.isfinite(value[1])
@@ -126,7 +135,7 @@ def test_a_divergence_is_the_worst_value():
 @pytest.mark.slow
 def test_searches_spend_their_budget_and_gradient_ascends():
     space = paper_box()
-    attack = Attack("ise", Robust(), Gains.paper(), cost=CostConfig(error_start=1.0), **SHORT)
+    attack = Attack("ise", Robust(), Gains.paper(), SHORT)
     evaluate = evaluator(attack, space)
     key = jax.random.PRNGKey(3)
     randomly = random_search(evaluate, space, key, budget=8, chunk=4)

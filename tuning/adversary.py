@@ -99,9 +99,8 @@ def attack(theta: Array, batch: Batch, points: Array, objective: Objective, adve
     t_final = objective.settings.t_final
 
     def total_score(points):
-        costs = batch_costs(
-            params, attacked(adversary, points, batch.scenarios), objective.cost, objective.settings
-        )
+        scenarios = attacked(adversary, points, batch.scenarios)
+        costs = batch_costs(params, scenarios, objective.controller, objective.settings)
         terms = normalised_terms(costs, batch.reference, t_final, objective.floors)
         return jnp.sum(scenario_scores(terms, robust_weights(objective.weights))), None
 
@@ -128,7 +127,7 @@ def robust_loss(theta, batch: Batch, points: Array, objective: Objective, advers
     nominal, aux = batch_loss(theta, batch.scenarios, batch.reference, objective)
     params = objective.space.to_params(theta)
     scenarios = attacked(adversary, jax.lax.stop_gradient(points), batch.scenarios)
-    costs = batch_costs(params, scenarios, objective.cost, objective.settings)
+    costs = batch_costs(params, scenarios, objective.controller, objective.settings)
     terms = normalised_terms(costs, batch.reference, objective.settings.t_final, objective.floors)
     weights = objective.weights
     robustness = batch_objective(scenario_scores(terms, robust_weights(weights)), weights)

@@ -1,31 +1,38 @@
 """One typed, versioned configuration of a tuning run: every setting and its default, once.
 
-`TuneConfig` is what `tuning.run.tune` takes; `tuning.optimize` builds its
-command line from the fields (`option` metadata: help text, flag, choices), and
-reads and writes config.json with `from_dict` / `to_dict`. A setting whose
-default is None and that a torque limit changes takes it from a named preset
-(`PRESETS`, chosen by `torque_limit`; `with_presets`).
+`TuneConfig` is what `tuning.run.tune` takes: the run's own settings (controller,
+tuner, horizon, cost windows, torque limit) and one frozen sub-config per part of the
+run: `optimizer` (the gradient tuner), `cmaes`, `adversary` (--robust adversarial),
+`weights` (the objective's), `data` (scenarios, pools, held-out sets, seeds) and
+`output` (the files). Every setting also has one flat name: its key in config.json
+and its option's name ("batch_size" is `data.batch_size`, `--batch-size`;
+"weight_tracking" is `weights.tracking`). `FIELDS` maps the flat names to the fields,
+`TuneConfig.of` and `TuneConfig.replace` take them, `TuneConfig.to_dict` gives them,
+so config.json stays flat and a run's old one reads as it did. `tuning.optimize`
+builds its command line from the fields (`option` metadata: help text, flag,
+choices). A setting whose default is None and that a torque limit changes takes it
+from a named preset (`PRESETS`, chosen by `torque_limit`; `with_presets`).
 """
 
+import copy
 import dataclasses
 import math
 import types
 import typing
+from typing import ClassVar
 
 from tuning.objective import STIFFNESS_UNDER_LIMIT, Weights
-from wmrjax.control.kinematic_law import KINEMATIC_LAWS
-from wmrjax.control.robust import ADAPTATIONS
-from wmrjax.control.saturation import SATURATIONS
 from wmrjax.io.export import FORMATS
-from wmrjax.model.plants import PLANTS
 from wmrjax.model.scenario import SampleRanges
+from wmrjax.registry import ADAPTATIONS, KINEMATIC_LAWS, PLANTS, SATURATIONS
+from wmrjax.sim.settings import Settings
 
 VERSION = 2  # of config.json; 1: the files from before it had one
 OBJECT = "object:"  # config.json's prefix of an object given to tune() that has no name
 METHODS = ("gradient", "cmaes", "both")
 ROBUST = ("none", "adversarial")
 
-# the values of the settings left None, without and with a torque limit
+# the values of the settings left None, without and with a torque limit (by flat name)
 PRESETS = {
     "unlimited": {"adaptation": "paper", "kinematic_law": "paper", "weight_stiffness": 0.3},
     "torque_limited": {
@@ -44,9 +51,9 @@ assert PRESETS["unlimited"]["weight_stiffness"] == Weights().stiffness
 def option(
     default, help: str, *, flag=None, choices=None, default_text=None, metavar=None, cli=True
 ):
-    """A field of `TuneConfig` with what its command-line option needs.
+    """A setting of `TuneConfig` or of a sub-config, with what its command-line option needs.
 
-    flag: the option's spelling if not --the-name; default_text: how --help states
+    flag: the option's spelling if not --the-flat-name; default_text: how --help states
     the default (else the value); metavar: the value's name in --help; cli: False
     for a setting of the config file only.
     """
@@ -54,6 +61,71 @@ def option(
         help=help, flag=flag, choices=choices, default_text=default_text, metavar=metavar, cli=cli
     )
     return dataclasses.field(default=default, metadata=meta)
+
+
+@dataclasses.dataclass(frozen=True)
+class OptimizerConfig:
+    """The gradient tuner (`tuning.gradient`): optax Adam on the search coordinates."""
+
+    PREFIX: ClassVar[str] = ""  # of the flat names
+
+    iterations: int = option(40, "gradient steps")
+    learning_rate: float = option(
+        0.1,
+        "Adam learning rate in the search coordinates (the logs of positive parameters)",
+        flag="--lr",
+    )
+    lr_final: float = option(
+        0.1,
+        "where the learning rate falls to, as a fraction of --lr, along a cosine over "
+        "--iterations; 1: constant",
+    )
+    clip_norm: float = option(1.0, "gradient global-norm clip")
+    average_fraction: float = option(
+        0.75,
+        "the gradient tuner returns the mean of its iterates (in the search coordinates) over "
+        "this last fraction of its "
+        "updates (Polyak-Ruppert averaging: less sensitive to the last batches); 0: the last "
+        "iterate",
+    )
+    grad_mode: str = option(
+        "fwd",
+        "reverse or forward-mode gradient (forward: one tangent per parameter, no memory for "
+        "the horizon; docs/performance.md)",
+        choices=("rev", "fwd"),
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class CMAESConfig:
+    """The CMA-ES baseline (`tuning.cmaes`)."""
+
+    PREFIX: ClassVar[str] = "cmaes_"
+
+    generations: int = option(30, "CMA-ES generations")
+    sigma: float = option(
+        0.3, "CMA-ES initial sigma in the search coordinates (log units for a positive parameter)"
+    )
+    popsize: int | None = option(
+        None,
+        "CMA-ES population",
+        default_text="cma's, 4 + 3 ln n for n parameters: 10 for the 8 gains",
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class AdversaryConfig:
+    """The slip adversary of --robust adversarial (`tuning.adversary`)."""
+
+    PREFIX: ClassVar[str] = "adversary_"
+
+    steps: int = option(2, "--robust adversarial: ascent steps per training step")
+    step_size: float = option(
+        0.05, "--robust adversarial: each ascent step, as a fraction of each entry's box width"
+    )
+    share: float = option(
+        0.25, "--robust adversarial: the weight of the attacked scenarios' terms, in [0, 1]"
+    )
 
 
 WEIGHT_HELP = {  # tuning.objective.Weights: each term is 1 for the initial gains
@@ -78,20 +150,33 @@ def _weight(name: str):
 
 
 @dataclasses.dataclass(frozen=True)
-class TuneConfig:
-    """Every setting of a tuning run (config.json); see `python -m tuning.optimize --help`."""
+class WeightsConfig:
+    """The objective's weights (`tuning.objective.Weights`, one field each)."""
 
-    controller: str = option(
-        "robust",
-        "the controller tuned: a name in wmrjax.registry.CONTROLLERS, or a wmrjax.Controller "
-        "subclass in your own file or module, e.g. my_law.py:PDFeedforward "
-        "(docs/extending.md); it starts from its default_params() unless --init-gains",
-        metavar="NAME|FILE.py:CLASS",
-    )
-    method: str = option(
-        "gradient", "tuner: optax gradient descent, CMA-ES, or both compared", choices=METHODS
-    )
-    iterations: int = option(40, "gradient steps")
+    PREFIX: ClassVar[str] = "weight_"
+
+    transient: float = _weight("transient")
+    tracking: float = _weight("tracking")
+    settled: float = _weight("settled")
+    rms_torque: float = _weight("rms_torque")
+    peak_torque: float = _weight("peak_torque")
+    divergence: float = _weight("divergence")
+    worst: float = _weight("worst")
+    worst_fraction: float = _weight("worst_fraction")
+    no_worse: float = _weight("no_worse")
+    stiffness: float | None = _weight("stiffness")
+
+    def as_weights(self) -> Weights:
+        """These weights as the objective's `Weights` (the presets applied)."""
+        return Weights(**{name: getattr(self, name) for name in Weights._fields})
+
+
+@dataclasses.dataclass(frozen=True)
+class DataConfig:
+    """The run's scenarios: the training pool and its batches, the held-out set, their seeds."""
+
+    PREFIX: ClassVar[str] = ""
+
     batch_size: int = option(8, "training scenarios per step")
     pool_size: int = option(
         64, "training scenarios drawn once, batches taken from them (their references once)"
@@ -99,57 +184,6 @@ class TuneConfig:
     heldout_size: int = option(16, "held-out scenarios, evaluated with the named ones")
     seed: int = option(0, "seed of the training batches and of CMA-ES")
     heldout_seed: int | None = option(None, "held-out seed", default_text="seed + 1000")
-    learning_rate: float = option(
-        0.1,
-        "Adam learning rate in the search coordinates (the logs of positive parameters)",
-        flag="--lr",
-    )
-    lr_final: float = option(
-        0.1,
-        "where the learning rate falls to, as a fraction of --lr, along a cosine over "
-        "--iterations; 1: constant",
-    )
-    clip_norm: float = option(1.0, "gradient global-norm clip")
-    average_fraction: float = option(
-        0.75,
-        "the gradient tuner returns the mean of its iterates (in the search coordinates) over "
-        "this last fraction of its "
-        "updates (Polyak-Ruppert averaging: less sensitive to the last batches); 0: the last "
-        "iterate",
-    )
-    robust: str = option(
-        "none",
-        "adversarial: each gradient step first moves every batch scenario's slips toward its "
-        "worst case within the slip box of experiments.worst_case --space paper_box, widened to "
-        "hold the training distribution's slips (PGD, warm-started from the scenario's last "
-        "visit), then descends on the objective of the drawn scenarios plus --adversary-share × "
-        "the attacked ones' terms but torque (tuning.adversary)",
-        choices=ROBUST,
-    )
-    adversary_steps: int = option(2, "--robust adversarial: ascent steps per training step")
-    adversary_step_size: float = option(
-        0.05, "--robust adversarial: each ascent step, as a fraction of each entry's box width"
-    )
-    adversary_share: float = option(
-        0.25, "--robust adversarial: the weight of the attacked scenarios' terms, in [0, 1]"
-    )
-    weight_transient: float = _weight("transient")
-    weight_tracking: float = _weight("tracking")
-    weight_settled: float = _weight("settled")
-    weight_rms_torque: float = _weight("rms_torque")
-    weight_peak_torque: float = _weight("peak_torque")
-    weight_divergence: float = _weight("divergence")
-    weight_worst: float = _weight("worst")
-    weight_worst_fraction: float = _weight("worst_fraction")
-    weight_no_worse: float = _weight("no_worse")
-    weight_stiffness: float | None = _weight("stiffness")
-    error_start: float = option(3.0, "s; end of the transient, start of tracking under slip")
-    settle: float | None = option(
-        None, "s; max ‖e‖ counts from here", default_text="10, or t_final/2 if shorter"
-    )
-    barrier_width: float = option(
-        0.1, "m; width of the divergence term's barrier on |ζ1|, 0 for none"
-    )
     ranges: dict | None = option(
         None, "the scenario distribution: wmrjax.SampleRanges fields as [low, high]", cli=False
     )
@@ -171,6 +205,17 @@ class TuneConfig:
     scenario_spread: float = option(
         1.0, "--scenario: the standard deviation of the draws, in standard errors"
     )
+    fixed_batch: bool = option(
+        False, "reuse one training batch instead of drawing a fresh one per step"
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class OutputConfig:
+    """What a run writes, and where."""
+
+    PREFIX: ClassVar[str] = ""
+
     export: str | None = option(
         None,
         "also write the returned gains in these comma-separated formats: json, yaml, ros2 "
@@ -182,8 +227,52 @@ class TuneConfig:
     ros_node: str = option(
         "wmrjax_controller", "--export ros2: the node whose ros__parameters hold the gains"
     )
-    t_final: float = option(20.0, "s; rollout horizon")
-    dt: float = option(1e-3, "s; RK4 step")
+    checkpoint_every: int = option(10, "checkpoint every k iterations, 0 for never")
+    plots: bool = option(True, "skip the PNG plots", flag="--no-plots")
+    out: str | None = option(
+        None,
+        "output directory; one that holds files is refused unless --resume or --overwrite",
+        default_text="a fresh ./wmrjax-runs/tune-<time>",
+        metavar="DIR",
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneConfig:
+    """Every setting of a tuning run (config.json); see `python -m tuning.optimize --help`.
+
+    The run's own settings are fields here, the others are in the sub-configs
+    `optimizer`, `cmaes`, `adversary`, `weights`, `data` and `output`.
+    """
+
+    controller: str = option(
+        "robust",
+        "the controller tuned: a name in wmrjax.registry.CONTROLLERS, or a wmrjax.Controller "
+        "subclass in your own file or module, e.g. my_law.py:PDFeedforward "
+        "(docs/extending.md); it starts from its default_params() unless --init-gains",
+        metavar="NAME|FILE.py:CLASS",
+    )
+    method: str = option(
+        "gradient", "tuner: optax gradient descent, CMA-ES, or both compared", choices=METHODS
+    )
+    robust: str = option(
+        "none",
+        "adversarial: each gradient step first moves every batch scenario's slips toward its "
+        "worst case within the slip box of experiments.worst_case --space paper_box, widened to "
+        "hold the training distribution's slips (PGD, warm-started from the scenario's last "
+        "visit), then descends on the objective of the drawn scenarios plus --adversary-share × "
+        "the attacked ones' terms but torque (tuning.adversary)",
+        choices=ROBUST,
+    )
+    error_start: float = option(3.0, "s; end of the transient, start of tracking under slip")
+    settle: float | None = option(
+        None, "s; max ‖e‖ counts from here", default_text="10, or t_final/2 if shorter"
+    )
+    barrier_width: float = option(
+        0.1, "m; width of the divergence term's barrier on |ζ1|, 0 for none"
+    )
+    t_final: float = option(Settings.t_final, "s; rollout horizon")
+    dt: float = option(Settings.dt, "s; RK4 step")
     torque_limit: float | None = option(
         None,
         "N·m per wheel: the motors of the true robot and of the controller's model saturate "
@@ -217,15 +306,6 @@ class TuneConfig:
         "the kinetic energy (wmrjax.model.lagrangian)",
         choices=tuple(PLANTS),
     )
-    fixed_batch: bool = option(
-        False, "reuse one training batch instead of drawing a fresh one per step"
-    )
-    grad_mode: str = option(
-        "fwd",
-        "reverse or forward-mode gradient (forward: one tangent per parameter, no memory for "
-        "the horizon; docs/performance.md)",
-        choices=("rev", "fwd"),
-    )
     init_gains: str | None = option(
         None,
         "JSON file of initial parameters, as gains.json holds them",
@@ -239,39 +319,53 @@ class TuneConfig:
         flag="--no-bounds",
     )
     eval_every: int = option(5, "held-out evaluation every k iterations")
-    checkpoint_every: int = option(10, "checkpoint every k iterations, 0 for never")
-    cmaes_generations: int = option(30, "CMA-ES generations")
-    cmaes_sigma: float = option(
-        0.3, "CMA-ES initial sigma in the search coordinates (log units for a positive parameter)"
-    )
-    cmaes_popsize: int | None = option(
-        None,
-        "CMA-ES population",
-        default_text="cma's, 4 + 3 ln n for n parameters: 10 for the 8 gains",
-    )
     float32: bool = option(False, "run in float32 instead of float64")
-    plots: bool = option(True, "skip the PNG plots", flag="--no-plots")
     compile_cache: bool = option(
         True, "compiled code kept on disk (wmrjax._infra.compile_cache)", cli=False
     )
-    out: str | None = option(
-        None,
-        "output directory; one that holds files is refused unless --resume or --overwrite",
-        default_text="a fresh ./wmrjax-runs/tune-<time>",
-        metavar="DIR",
-    )
     version: int = option(VERSION, "the version of this format", cli=False)
+    optimizer: OptimizerConfig = OptimizerConfig()
+    cmaes: CMAESConfig = CMAESConfig()
+    adversary: AdversaryConfig = AdversaryConfig()
+    weights: WeightsConfig = WeightsConfig()
+    data: DataConfig = DataConfig()
+    output: OutputConfig = OutputConfig()
+
+    @classmethod
+    def of(cls, **settings) -> "TuneConfig":
+        """The config of these settings, by flat name (e.g. `TuneConfig.of(out="DIR",
+        iterations=60)`); every other setting its default."""
+        return cls().replace(**settings)
+
+    def replace(self, **settings) -> "TuneConfig":
+        """This config with the settings named by their flat names replaced; a
+        TypeError names an unknown one."""
+        unknown = sorted(set(settings) - set(FIELDS))
+        if unknown:
+            raise TypeError(f"unknown settings {unknown}; the settings are {list(FIELDS)}")
+        own, parts = {}, {}
+        for name, value in settings.items():
+            part, leaf = PLACES[name]
+            (own if part is None else parts.setdefault(part, {}))[leaf] = value
+        for part, values in parts.items():
+            own[part] = dataclasses.replace(getattr(self, part), **values)
+        return dataclasses.replace(self, **own)
+
+    def setting(self, name: str):
+        """The value of a setting by its flat name, e.g. "weight_tracking"."""
+        part, leaf = PLACES[name]
+        return getattr(self if part is None else getattr(self, part), leaf)
 
     def with_presets(self) -> "TuneConfig":
         """The settings left None filled from the preset of the torque limit, settle
         from the horizon, and ranges from `wmrjax.SampleRanges()`."""
         preset = PRESETS["unlimited" if self.torque_limit is None else "torque_limited"]
-        filled = {k: v for k, v in preset.items() if getattr(self, k) is None}
+        filled = {k: v for k, v in preset.items() if self.setting(k) is None}
         if self.settle is None:
             filled["settle"] = min(10.0, self.t_final / 2)
-        if self.ranges is None:
+        if self.data.ranges is None:
             filled["ranges"] = {k: list(v) for k, v in SampleRanges()._asdict().items()}
-        return dataclasses.replace(self, **filled)
+        return self.replace(**filled)
 
     def checked(self) -> "TuneConfig":
         """`with_presets`, checked: a ValueError names the first bad setting by its option."""
@@ -281,16 +375,48 @@ class TuneConfig:
             raise ValueError(problem)
         return config
 
-    def weights(self) -> Weights:
-        """The objective's `Weights` of the weight_* settings."""
-        return Weights(**{name: getattr(self, f"weight_{name}") for name in Weights._fields})
-
     def to_dict(self) -> dict:
-        """The settings as config.json holds them."""
-        return dataclasses.asdict(self)
+        """The settings as config.json holds them: flat, by flat name, in `KEYS`' order."""
+        return {name: copy.deepcopy(self.setting(name)) for name in KEYS}
 
 
-FIELDS = {f.name: f for f in dataclasses.fields(TuneConfig)}
+SUBCONFIGS = {  # TuneConfig's field -> its sub-config class
+    f.name: f.type for f in dataclasses.fields(TuneConfig) if dataclasses.is_dataclass(f.type)
+}
+# the flat names, in the order of --help and of config.json (as before the sub-configs)
+KEYS = (
+    *("controller", "method", "iterations", "batch_size", "pool_size", "heldout_size", "seed"),
+    *("heldout_seed", "learning_rate", "lr_final", "clip_norm", "average_fraction", "robust"),
+    *("adversary_steps", "adversary_step_size", "adversary_share"),
+    *(f"weight_{name}" for name in Weights._fields),
+    *("error_start", "settle", "barrier_width", "ranges", "scenario"),
+    *("accept_failed_identification", "scenario_spread", "export", "ros_node", "t_final", "dt"),
+    *("torque_limit", "adaptation", "kinematic_law", "saturation", "plant", "fixed_batch"),
+    *("grad_mode", "init_gains", "bounds", "eval_every", "checkpoint_every"),
+    *("cmaes_generations", "cmaes_sigma", "cmaes_popsize", "float32", "plots"),
+    *("compile_cache", "out", "version"),
+)
+
+
+def _places() -> tuple[dict[str, dataclasses.Field], dict[str, tuple[str | None, str]]]:
+    """`FIELDS` and `PLACES`, in `KEYS`' order."""
+    places = {}
+    for field in dataclasses.fields(TuneConfig):
+        if field.name not in SUBCONFIGS:
+            places[field.name] = (None, field)
+            continue
+        kind = SUBCONFIGS[field.name]
+        for leaf in dataclasses.fields(kind):
+            places[kind.PREFIX + leaf.name] = (field.name, leaf)
+    if sorted(places) != sorted(KEYS):
+        raise AssertionError(f"KEYS misses or repeats settings: {sorted(places)} vs {KEYS}")
+    fields = {name: places[name][1] for name in KEYS}
+    return fields, {name: (places[name][0], places[name][1].name) for name in KEYS}
+
+
+# flat name -> its field; flat name -> (the sub-config's name in TuneConfig, None for
+# TuneConfig's own settings; the field's name there)
+FIELDS, PLACES = _places()
 
 
 def flag(name: str) -> str:
@@ -329,18 +455,19 @@ def _problem(config: "TuneConfig") -> str | None:
     """The first thing wrong with a config whose presets are applied (None: nothing),
     naming the command-line option."""
     for name in POSITIVE + NONNEGATIVE:
-        value = getattr(config, name)
+        value = config.setting(name)
         low_ok = value > 0 if name in POSITIVE else value >= 0
         if not (math.isfinite(value) and low_ok):
             bound = "> 0" if name in POSITIVE else ">= 0"
             return f"{flag(name)} must be finite and {bound}, got {value}"
-    if config.robust == "adversarial" and config.scenario is not None:
+    data, output = config.data, config.output
+    if config.robust == "adversarial" and data.scenario is not None:
         return "--robust adversarial searches the slips of --ranges' box: not with --scenario"
-    if config.export is not None:
-        unknown = sorted(set(config.export.split(",")) - set(FORMATS))
+    if output.export is not None:
+        unknown = sorted(set(output.export.split(",")) - set(FORMATS))
         if unknown:
             return f"--export takes a comma-separated list of {list(FORMATS)}, got {unknown}"
-    if config.accept_failed_identification and config.scenario is None:
+    if data.accept_failed_identification and data.scenario is None:
         return "--accept-failed-identification needs --scenario"
     if config.robust == "adversarial" and config.method != "gradient":
         return f"--robust adversarial needs --method gradient, got --method {config.method}"
@@ -351,14 +478,15 @@ def _problem(config: "TuneConfig") -> str | None:
         "weight_worst_fraction",
         "adversary_share",
     ):
-        if getattr(config, name) > 1:
-            return f"{flag(name)} must be in [0, 1], got {getattr(config, name)}"
+        if config.setting(name) > 1:
+            return f"{flag(name)} must be in [0, 1], got {config.setting(name)}"
     if config.t_final < config.dt:
         return f"--t-final {config.t_final} must be at least one step, --dt {config.dt}"
-    if config.cmaes_popsize is not None and config.cmaes_popsize < 2:
-        return f"--cmaes-popsize must be >= 2 (CMA-ES ranks candidates), got {config.cmaes_popsize}"
-    if config.batch_size > config.pool_size:
-        return f"--batch-size {config.batch_size} is larger than --pool-size {config.pool_size}"
+    popsize = config.cmaes.popsize
+    if popsize is not None and popsize < 2:
+        return f"--cmaes-popsize must be >= 2 (CMA-ES ranks candidates), got {popsize}"
+    if data.batch_size > data.pool_size:
+        return f"--batch-size {data.batch_size} is larger than --pool-size {data.pool_size}"
     if not config.error_start < config.t_final:
         return f"--error-start {config.error_start} must be before --t-final {config.t_final}"
     if config.torque_limit is None:
@@ -386,7 +514,7 @@ def base_type(field: dataclasses.Field) -> type:
 
 
 def check_value(name: str, value) -> str | None:
-    """What is wrong with `value` for setting `name` (None: nothing)."""
+    """What is wrong with `value` for the setting of flat name `name` (None: nothing)."""
     field = FIELDS[name]
     if value is None:
         return None if field.default is None or name == "out" else f"{name} cannot be null"
@@ -418,8 +546,9 @@ MIGRATIONS = {
 
 
 def from_dict(values: dict, *, saved: bool = False) -> tuple[dict, list[str]]:
-    """(settings, problems) of a config file's object; saved: a run's own config.json,
-    where a version-1 file's missing settings take `MIGRATIONS`."""
+    """(settings by flat name, problems) of a config file's object (flat, as config.json
+    holds it); saved: a run's own config.json, where a version-1 file's missing settings
+    take `MIGRATIONS`."""
     problems = []
     unknown = sorted(set(values) - set(FIELDS))
     if unknown:

@@ -7,12 +7,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tuning.objective import Objective, RolloutSettings, batch_costs, objective_value
+from tuning.objective import Objective, batch_costs, objective_value
 from wmrjax import (
     Costs,
     SampleRanges,
     SaveAt,
     Scenario,
+    Settings,
+    Trajectory,
     figure_eight,
     heavier_robot,
     paper_scenario,
@@ -77,15 +79,20 @@ def heldout_set(seed: int, n: int, ranges: SampleRanges) -> tuple[list[str], Sce
     return names, batch
 
 
-@functools.partial(jax.jit, static_argnames=("settings",))
-def _costs(params, scenarios, cost, settings):
-    return batch_costs(params, scenarios, cost, settings)
+@functools.partial(jax.jit, static_argnames=("controller", "settings"))
+def _costs(params, scenarios, cost, controller, settings):
+    # static settings with their cost traced: as a compile-time constant it can round differently
+    return batch_costs(params, scenarios, controller, settings.replace(cost=cost))
 
 
-def costs_of(params, scenarios: Scenario, objective: Objective, settings=None) -> Costs:
-    """Per-scenario `Costs` of a batch as NumPy arrays; settings: default the objective's."""
+def costs_of(
+    params, scenarios: Scenario, objective: Objective, settings: Settings | None = None
+) -> Costs:
+    """Per-scenario `Costs` of a batch as NumPy arrays, of the objective's controller;
+    settings: default the objective's."""
     settings = objective.settings if settings is None else settings
-    return jax.tree.map(np.asarray, _costs(params, scenarios, objective.cost, settings))
+    costs = _costs(params, scenarios, settings.cost, objective.controller, settings)
+    return jax.tree.map(np.asarray, costs)
 
 
 def user_metrics(costs: Costs) -> dict[str, np.ndarray]:
@@ -199,8 +206,10 @@ def compare(names: list[str], before: dict, after: dict) -> dict:
     return {"average": average, "diverged": diverged, "worst": worst, "per_scenario": per_scenario}
 
 
-def paper_run(params, scenario: Scenario, settings: RolloutSettings):
-    """The recorded rollout of the settings' controller on one scenario, for the tracking plot."""
-    return rollout(
-        settings.controller, params, scenario, save=SaveAt(steps=True), **settings.options()
+def paper_run(params, scenario: Scenario, objective: Objective) -> Trajectory:
+    """The recorded rollout of the objective's controller on one scenario, for the
+    tracking plot."""
+    solution = rollout(
+        objective.controller, params, scenario, objective.settings, save=SaveAt(steps=True)
     )
+    return solution.trajectory

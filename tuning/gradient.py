@@ -1,5 +1,8 @@
 """Gradient tuner: optax Adam on the parameter space's coordinates (log-gains), robust to
-cliffs in the loss."""
+cliffs in the loss, with the gradient by reverse or forward mode (`GradMode`)."""
+
+import abc
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -10,6 +13,41 @@ from tuning.adversary import Adversary, attack, robust_loss
 from tuning.objective import Objective, batch_loss
 from tuning.tuner import Method, StepInfo
 from wmrjax._infra.devices import replicate
+from wmrjax._infra.named import Named
+
+
+class GradMode(Named, option="grad_mode"):
+    """How the tuner differentiates its loss; subclass it as a `@dataclass(frozen=True)`.
+    `GradMode.of(name)` makes a named one ("rev", "fwd": `--grad-mode`)."""
+
+    @abc.abstractmethod
+    def value_and_grad(self, loss):
+        """(theta, batch) -> ((value, aux), gradient) for loss: (theta, batch) -> (value, aux)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ReverseMode(GradMode, name="rev"):
+    """Reverse mode, `jax.value_and_grad`: one backward pass, memory growing with the horizon."""
+
+    def value_and_grad(self, loss):
+        return jax.value_and_grad(loss, has_aux=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class ForwardMode(GradMode, name="fwd"):
+    """Forward mode, `jax.jacfwd`: one tangent per parameter (eight for the gains) through
+    the rollout; memory independent of the horizon, and the same gradient as reverse mode."""
+
+    def value_and_grad(self, loss):
+        def forward(theta, batch):
+            def with_aux(th):
+                value, aux = loss(th, batch)
+                return value, (value, aux)
+
+            grad, aux = jax.jacfwd(with_aux, has_aux=True)(theta)
+            return aux, grad
+
+        return forward
 
 
 def make_optimizer(
@@ -27,34 +65,18 @@ def make_optimizer(
     )
 
 
-def loss_and_grad(objective: Objective, grad_mode: str, loss=None):
-    """theta, batch -> ((loss, (Terms, Costs)), gradient), by reverse or forward mode.
+def loss_and_grad(objective: Objective, grad_mode: GradMode | str, loss=None):
+    """theta, batch -> ((loss, (Terms, Costs)), gradient), by `grad_mode` (or its name).
 
     batch: a `tuning.objective.Batch` (scenarios and their reference costs); loss:
     (theta, batch) -> (value, aux), default `batch_loss` of the objective.
-
-    Forward mode pushes one tangent per parameter (eight for the gains) through the
-    rollout: memory independent of the horizon, and the same gradient as reverse mode.
     """
     if loss is None:
 
         def loss(theta, batch):
             return batch_loss(theta, batch.scenarios, batch.reference, objective)
 
-    if grad_mode == "rev":
-        return jax.value_and_grad(loss, has_aux=True)
-    if grad_mode == "fwd":
-
-        def forward(theta, batch):
-            def with_aux(th):
-                value, aux = loss(th, batch)
-                return value, (value, aux)
-
-            grad, aux = jax.jacfwd(with_aux, has_aux=True)(theta)
-            return aux, grad
-
-        return forward
-    raise ValueError(f"grad_mode must be 'rev' or 'fwd', got {grad_mode!r}")
+    return GradMode.of(grad_mode).value_and_grad(loss)
 
 
 def gradient_method(
@@ -65,7 +87,7 @@ def gradient_method(
     box: tuple | None,
     decay_steps: int,
     lr_final: float = 1.0,
-    grad_mode: str = "rev",
+    grad_mode: GradMode | str = ReverseMode(),
     max_bad_steps: int = 1000,
     average_from: int | None = None,
     adversary: Adversary | None = None,
@@ -75,6 +97,8 @@ def gradient_method(
     taken, average of the iterates, how many it holds[, adversarial points]).
 
     box: (low, high) of θ that each update is clipped into (`ParamSpace.box`); None: none.
+
+    grad_mode: how the gradient is taken, a `GradMode` or its name.
 
     average_from: the returned gains are the mean of the log-gains after each
     update from this one on (Polyak-Ruppert averaging: the iterates of a noisy
@@ -87,6 +111,7 @@ def gradient_method(
     scenario left them, points0 at the start; batches then need their `index`.
     """
     optimizer = make_optimizer(learning_rate, clip_norm, max_bad_steps, decay_steps, lr_final)
+    grad_mode = GradMode.of(grad_mode)  # a bad name fails here, not in the first step
 
     @jax.jit
     def update(theta, opt_state, batch, points):

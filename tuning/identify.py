@@ -43,21 +43,17 @@ from tuning.cli import (
 )
 from tuning.outputs import write_json
 from wmrjax._infra.compile_cache import add_compile_cache_flag, enable_compile_cache
-from wmrjax.identification.identify import (
-    DEFAULT_LEAVES,
-    KNOT_LEAVES,
-    STATE,
-    TORQUE_CURVATURE,
-    Identification,
-    check_identify,
-    guess_scenario,
-    identify,
-    knotted,
-    verdict,
-)
-from wmrjax.io.logs import LogNoise, RobotLog, read_bag, read_csv
+from wmrjax.identification.identify import check_identify, identify
+from wmrjax.identification.leaves import DEFAULT_LEAVES, KNOT_LEAVES, guess_scenario, knotted
+from wmrjax.identification.result import Identification
+from wmrjax.identification.verdict import verdict
+from wmrjax.identification.windows import STATE, TORQUE_CURVATURE
+from wmrjax.io.csv_log import read_csv
+from wmrjax.io.robot_log import RobotLog
+from wmrjax.io.ros_bag import read_bag
 from wmrjax.io.scenario_file import load_scenario
-from wmrjax.model.plants import PLANTS
+from wmrjax.io.simulated_log import LogNoise
+from wmrjax.registry import PLANTS
 
 WRITES = ("identified.json", "identification.png")  # what a run writes to --out
 LOG_HELP = """\

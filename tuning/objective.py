@@ -13,55 +13,19 @@ A stiffness term keeps the inner loop integrable at the rollout's step: past
 RK4's limit the torque chatters at dt and the gradient follows the chatter.
 """
 
-import dataclasses
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jax import Array
 
-from wmrjax import (
-    Controller,
-    CostConfig,
-    Costs,
-    HardSaturation,
-    PaperPlant,
-    ParamSpace,
-    Plant,
-    Robust,
-    Saturation,
-    Scenario,
-    rollout_batch,
-)
+from wmrjax import Controller, Costs, ParamSpace, Scenario, Settings, rollout_batch
 from wmrjax._infra.numerics import safe_sqrt
+from wmrjax.sim.settings import described
 from wmrjax.sim.stiffness import RK4_REAL_LIMIT
 
 
-class RolloutSettings(NamedTuple):
-    """Static settings of every rollout of a run (the options of `wmrjax.rollout`)."""
-
-    dt: float  # s
-    t_final: float  # s
-    controller: Controller = Robust()  # the controller tuned
-    plant: Plant = PaperPlant()  # the robot's dynamics
-    saturation: Saturation = HardSaturation()  # how a torque limit clips the torque
-
-    def describe(self) -> dict:
-        """The settings as JSON-able values: each object as its class name and fields."""
-
-        def plain(value):
-            if not dataclasses.is_dataclass(value):
-                return value
-            return {"type": type(value).__name__, **dataclasses.asdict(value)}
-
-        return {name: plain(value) for name, value in self._asdict().items()}
-
-    def options(self) -> dict:
-        """The keyword arguments of `wmrjax.rollout` but the controller's."""
-        return dict(plant=self.plant, saturation=self.saturation, dt=self.dt, t_final=self.t_final)
-
-
-def reference_settings(settings: RolloutSettings) -> RolloutSettings:
+def reference_settings(settings: Settings) -> Settings:
     """The settings of the references (the initial gains' `Costs`): dt/4.
 
     At the tuner's dt the initial gains can chatter (`Costs.stiffness` past RK4's
@@ -70,7 +34,7 @@ def reference_settings(settings: RolloutSettings) -> RolloutSettings:
     changes only, and are the "before" of the report's dt/4 check. How often and
     by how much at the defaults: docs/tuner.md, "What it optimises".
     """
-    return settings._replace(dt=settings.dt / 4)
+    return settings.replace(dt=settings.dt / 4)
 
 
 class Weights(NamedTuple):
@@ -227,10 +191,10 @@ def worse_penalty(terms: Terms) -> Array:
     )
 
 
-def batch_costs(params, scenarios: Scenario, cost: CostConfig, settings: RolloutSettings) -> Costs:
-    """Per-scenario `Costs` (leading axis = batch) of the settings' controller with
-    parameters `params`, the batch split over all devices."""
-    return rollout_batch(settings.controller, params, scenarios, cost=cost, **settings.options())
+def batch_costs(params, scenarios: Scenario, controller: Controller, settings: Settings) -> Costs:
+    """Per-scenario `Costs` (leading axis = batch) of `controller` with parameters
+    `params`, rolled out with `settings`, the batch split over all devices."""
+    return rollout_batch(controller, params, scenarios, settings).costs
 
 
 class Batch(NamedTuple):
@@ -245,14 +209,32 @@ class Batch(NamedTuple):
 class Objective(NamedTuple):
     """What the tuners minimise, with everything it needs but the parameters and the batch.
 
-    space: the parameters' space; the tuners search its coordinates θ.
+    Attributes:
+        controller: the `wmrjax.Controller` tuned.
+        settings: how every rollout of the run is made, a `wmrjax.Settings` (plant,
+            saturation, dt, t_final, and the `CostConfig` that scores it).
+        weights: `Weights`.
+        floors: `Floors`.
+        space: the parameters' space; the tuners search its coordinates θ.
     """
 
-    cost: CostConfig
-    settings: RolloutSettings
+    controller: Controller
+    settings: Settings
     weights: Weights
     floors: Floors
     space: ParamSpace
+
+    def describe_rollouts(self) -> dict:
+        """The rollouts' settings as JSON-able values, as a run records them: dt, t_final,
+        the controller, plant and saturation, each object as its class name and fields."""
+        settings = self.settings.describe()
+        return {
+            "dt": settings["dt"],
+            "t_final": settings["t_final"],
+            "controller": described(self.controller),
+            "plant": settings["plant"],
+            "saturation": settings["saturation"],
+        }
 
 
 def objective_value(costs: Costs, reference: Costs, objective: Objective):
@@ -270,6 +252,6 @@ def batch_loss(theta: Array, scenarios: Scenario, reference: Costs, objective: O
     reference: the initial parameters' `Costs` on the same scenarios.
     """
     params = objective.space.to_params(theta)
-    costs = batch_costs(params, scenarios, objective.cost, objective.settings)
+    costs = batch_costs(params, scenarios, objective.controller, objective.settings)
     loss, terms = objective_value(costs, reference, objective)
     return loss, (terms, costs)

@@ -89,19 +89,21 @@ Options given on the command line override the file; its "out", if any, is ignor
 )
 
 
-def _help(field: dataclasses.Field) -> str:
-    """An option's help: its text and how its default is stated."""
+def _help(name: str, field: dataclasses.Field) -> str:
+    """The help of the option of setting `name` (its flat name): its text and how its
+    default is stated."""
     text, default = field.metadata["help"], field.metadata["default_text"]
     if settings.base_type(field) is bool:
         return text
-    if field.name in LIMIT_DEPENDENT:
-        free, limited = LIMIT_DEPENDENT[field.name]
+    if name in LIMIT_DEPENDENT:
+        free, limited = LIMIT_DEPENDENT[name]
         default = f"{limited} with --torque-limit, else {free}"
     return f"{text} (default: {default or '%(default)s'})"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line: one option per field of `TuneConfig`, then --config, --resume."""
+    """The command line: one option per setting of `TuneConfig` (`tuning.config.FIELDS`,
+    each under its flat name), then --config, --resume."""
     p = argparse.ArgumentParser(
         prog="python -m tuning.optimize",
         description=__doc__,
@@ -114,23 +116,23 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="JSON file of settings (see below); flags given here override it",
     )
-    for field in dataclasses.fields(TuneConfig):
+    for name, field in settings.FIELDS.items():
         if not field.metadata["cli"]:
             continue
         kind = settings.base_type(field)
         if kind is bool:
             action = "store_false" if field.default else "store_true"
-            p.add_argument(flag(field.name), dest=field.name, action=action, help=_help(field))
+            p.add_argument(flag(name), dest=name, action=action, help=_help(name, field))
             continue
         choices = field.metadata["choices"]
         p.add_argument(
-            flag(field.name),
-            dest=field.name,
+            flag(name),
+            dest=name,
             type=kind,
             default=field.default,
             choices=list(choices) if choices else None,
             metavar=field.metadata["metavar"],
-            help=_help(field),
+            help=_help(name, field),
         )
     add_compile_cache_flag(p)
     p.add_argument(
@@ -219,12 +221,12 @@ def read_config(argv=None, parser: argparse.ArgumentParser | None = None) -> Tun
         if not saved.is_file():
             parser.error(f"--resume: {args.out} holds no run to continue (no config.json)")
         values = _read_config(parser, str(saved), "--resume", saved=True)
-        config = TuneConfig(**{**values, "out": args.out})
+        config = TuneConfig.of(**{**values, "out": args.out})
     else:
-        config = TuneConfig(
+        config = TuneConfig.of(
             **{name: getattr(args, name) for name in settings.FIELDS if hasattr(args, name)}
         )
-    config = dataclasses.replace(config, ranges=_ranges(parser, config.ranges))
+    config = config.replace(ranges=_ranges(parser, config.data.ranges))
     try:
         config.checked()
     except ValueError as exc:
@@ -255,8 +257,8 @@ def main(argv=None, controller=None) -> dict:
     args = parser.parse_known_args(argv)[0]
     if controller is None and ".py:" in config.controller:  # found again from any directory
         where, _, name = config.controller.rpartition(":")
-        config = dataclasses.replace(config, controller=f"{Path(where).resolve()}:{name}")
-    out = Path(config.out) if config.out else None
+        config = config.replace(controller=f"{Path(where).resolve()}:{name}")
+    out = Path(config.output.out) if config.output.out else None
     configure_cpu(strict=False)  # every core a device, whole loops as one kernel; before any array
     jax.config.update("jax_enable_x64", not config.float32)
     if config.compile_cache:
@@ -271,7 +273,7 @@ def main(argv=None, controller=None) -> dict:
         out = output_dir(out, "tune", RUN_FILES, overwrite=args.overwrite, resume=args.resume)
     except (ValueError, OutputDirError) as exc:
         parser.error(str(exc))
-    config = dataclasses.replace(config, out=str(out))
+    config = config.replace(out=str(out))
     print(f"output directory: {out.resolve()}", flush=True)
     result = tune(
         config, controller, params0, resume=args.resume, overwrite=args.overwrite, quiet=args.quiet

@@ -13,12 +13,12 @@ import dataclasses
 import jax
 
 from tuning.config import OBJECT, TuneConfig, flag
+from wmrjax._infra.named import Named
 from wmrjax._infra.validation import check_component
 from wmrjax.control.protocol import Controller
-from wmrjax.control.saturation import SATURATIONS
-from wmrjax.identification.identify import failure_causes, load_identified
+from wmrjax.identification.spread import load_identified
+from wmrjax.identification.verdict import failure_causes
 from wmrjax.io.export import check_exportable
-from wmrjax.model.plants import PLANTS
 from wmrjax.model.scenario import paper_scenario
 from wmrjax.params.space import ParamSpace, load_json
 from wmrjax.registry import CONTROLLERS, build_controller
@@ -69,11 +69,18 @@ def check_settings_apply(controller: Controller, settings: dict) -> None:
                 f"{flag(name)} {value}: the controller {kind} has no field {name!r}, so the "
                 "setting would do nothing; leave it out"
             )
-        if getattr(controller, name) != value:
+        current = getattr(controller, name)
+        if _setting(current) != value:
             raise ValueError(
                 f"{flag(name)} {value}: the controller given has {name}="
-                f"{getattr(controller, name)!r}; leave the setting out, or make them agree"
+                f"{_setting(current) or current!r}; leave the setting out, or make them agree"
             )
+
+
+def _setting(value):
+    """A controller field as config.json records it: a behaviour object (`Robust.adaptation`,
+    ...) by its name, None for one without a name; any other value as it is."""
+    return value.shorthand() if isinstance(value, Named) else value
 
 
 def check_controller(controller: Controller, params) -> None:
@@ -105,30 +112,32 @@ def preflight(config: TuneConfig, controller: Controller, params0) -> None:
     identification."""
     check_controller(controller, params0)
     check_applies(config, controller)
-    if config.export:
+    output, data = config.output, config.data
+    if output.export:
         try:
             check_exportable(
-                controller.space().to_dict(params0), config.export, node=config.ros_node
+                controller.space().to_dict(params0), output.export, node=output.ros_node
             )
         except ValueError as exc:
-            raise ValueError(f"--export {config.export}: {exc}") from None
-    if config.scenario is not None:
+            raise ValueError(f"--export {output.export}: {exc}") from None
+    if data.scenario is not None:
         try:
-            load_identified(config.scenario, accept_failed=config.accept_failed_identification)
+            load_identified(data.scenario, accept_failed=data.accept_failed_identification)
         except (OSError, ValueError) as exc:
-            raise ValueError(f"--scenario {config.scenario}: {exc}") from None
+            raise ValueError(f"--scenario {data.scenario}: {exc}") from None
 
 
 def accepted_failure(config: TuneConfig) -> list[str]:
     """The line that says a run tunes for a failed identification, as
     --accept-failed-identification asked ([] where it does not)."""
-    if config.scenario is None or not config.accept_failed_identification:
+    data = config.data
+    if data.scenario is None or not data.accept_failed_identification:
         return []
-    causes = failure_causes(load_json(config.scenario, lambda data: data))
+    causes = failure_causes(load_json(data.scenario, lambda values: values))
     if not causes:
         return []
     return [
-        f"--scenario {config.scenario} is a failed identification ({'; '.join(causes)}): "
+        f"--scenario {data.scenario} is a failed identification ({'; '.join(causes)}): "
         "tuned for all the same, as --accept-failed-identification asks"
     ]
 
@@ -148,18 +157,22 @@ def recorded(config: TuneConfig, controller: Controller, plant, saturation) -> T
     own adaptation and kinematic_law, None where it has no such field); an object
     without such a name is recorded as OBJECT + its repr, which --resume refuses."""
     fields = {f.name for f in dataclasses.fields(controller)}
-    options = {n: getattr(controller, n) if n in fields else None for n in CONTROLLER_SETTINGS}
+    options = {
+        n: _setting(getattr(controller, n)) if n in fields else None for n in CONTROLLER_SETTINGS
+    }
     return dataclasses.replace(
         config,
         controller=_controller_spec(config.controller, controller, options),
-        plant=_name(plant, PLANTS),
-        saturation=_name(saturation, SATURATIONS),
+        plant=_name(plant),
+        saturation=_name(saturation),
         **options,
     )
 
 
-def _name(value, registry: dict) -> str:
-    return next((name for name, v in registry.items() if v == value), OBJECT + repr(value))
+def _name(value) -> str:
+    """The name of a plant or saturation (`Named.shorthand`), else OBJECT + its repr."""
+    name = value.shorthand() if isinstance(value, Named) else None
+    return name or OBJECT + repr(value)
 
 
 def _controller_spec(spec: str, controller: Controller, options: dict) -> str:

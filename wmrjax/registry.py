@@ -1,28 +1,73 @@
-"""Names for controllers, plants and motor models: what the command line and the
-string options of `simulate` and `tracking_cost` read, and what users extend.
+"""Names for controllers, plants, motor models, the robust law's behaviours and the
+scenario spaces: what the command line and the string options of `simulate` and
+`tracking_cost` read, and what users extend.
 
 `CONTROLLERS` maps a name to a controller class; `build_controller` makes an
 instance with the options among its dataclass fields (the robust controller's
 layers, adaptation and kinematic_law). `register_controller` adds a name. A
 command-line tool also takes "path/to/file.py:ClassName" or "module:ClassName"
 (`load_controller`), so a controller in the user's own file needs no registration.
+
+`PLANTS`, `SATURATIONS`, `LAYERS`, `ADAPTATIONS` and `KINEMATIC_LAWS` map a name to the
+object it stands for. They are read from the classes themselves: a class declared
+with a name, `class MyLayers(wmrjax.Layers, name="mine")`, is in the table from then
+on (`wmrjax._infra.named`), and a field such as `Robust(layers="mine")` takes it.
+`SPACES` maps a name to a function that makes the scenario space.
 """
 
 import dataclasses
 import importlib
 import importlib.util
 import sys
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
+from wmrjax._infra.named import Named
 from wmrjax._infra.validation import check_option
+from wmrjax.control.adaptation import Adaptation
 from wmrjax.control.feedback_linearization import FeedbackLinearization
+from wmrjax.control.kinematic_law import KinematicLaw
+from wmrjax.control.layers import Layers
 from wmrjax.control.protocol import Controller
 from wmrjax.control.robust import Robust
-from wmrjax.control.saturation import SATURATIONS
-from wmrjax.model.plants import PLANTS
+from wmrjax.control.saturation import Saturation
+from wmrjax.model.plants import Plant
+from wmrjax.search.scenario_space import ScenarioSpace, broad, knot_box, paper_box
+
+
+class NameTable(Mapping):
+    """name -> an instance (with its defaults) of each named class of a behaviour base,
+    in the order the classes were declared; read when looked up, so it lists later
+    named classes too."""
+
+    def __init__(self, base: type[Named]):
+        self.base = base
+
+    def __getitem__(self, name: str):
+        return self.base.named()[name]()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.base.named())
+
+    def __len__(self) -> int:
+        return len(self.base.named())
+
+    def __repr__(self) -> str:
+        return f"NameTable({self.base.__name__}: {', '.join(self)})"
+
 
 CONTROLLERS: dict[str, type[Controller]] = {"robust": Robust, "fl": FeedbackLinearization}
 CONTROLLER_OPTIONS = ("layers", "adaptation", "kinematic_law")  # the options a name can take
+PLANTS = NameTable(Plant)  # "paper", "lagrangian"
+SATURATIONS = NameTable(Saturation)  # "hard", "smooth"
+LAYERS = NameTable(Layers)  # "smooth", "paper"
+ADAPTATIONS = NameTable(Adaptation)  # "paper", "conditional", "bounded"
+KINEMATIC_LAWS = NameTable(KinematicLaw)  # "paper", "point"
+SPACES: dict[str, Callable[[], ScenarioSpace]] = {  # experiments.worst_case --space
+    "paper_box": paper_box,
+    "knots": knot_box,
+    "broad": broad,
+}
 
 
 def register_controller(name: str, cls: type[Controller]) -> None:

@@ -7,14 +7,15 @@ time derivative v̇_c, which the torque laws need, is taken exactly along the
 slip-free kinematics of the measured pose and wheel speeds (the controller has
 no slip knowledge), plus the target's motion and dΓ̂/dt.
 
-Two kinematic laws (`KINEMATIC_LAWS`) differ in where h of (14) is taken:
+A kinematic law is a `KinematicLaw` object: where h of (14) is taken. Two are built in:
 
-* "paper": h(ζ), as printed. Then ė = -Λe - χ̂ (+ the unknown slip terms),
-  because h(ζ) also cancels the error's turn with the body frame. h(ζ) is
-  singular where the target is on the axle line (ζ1 = 0), and near it the
-  command grows as 1/ζ1 (`wmrjax.sim.divergence.Reason.SINGULAR`).
-* "point": h(ζ_d), ζ_d = (C, 0): the wheels steer the velocity of P itself,
-  the input-output linearization of a point ahead of the axle (A. De Luca,
+* `TargetLaw` (name "paper"): h(ζ), at the target, as printed. Then ė = -Λe - χ̂
+  (+ the unknown slip terms), because h(ζ) also cancels the error's turn with the
+  body frame. h(ζ) is singular where the target is on the axle line (ζ1 = 0), and
+  near it the command grows as 1/ζ1 (`wmrjax.sim.divergence.Reason.SINGULAR`).
+* `LookAheadLaw` (name "point"): h(ζ_d), ζ_d = (C, 0): the wheels steer the velocity
+  of the look-ahead point P itself, the input-output linearization of a point ahead
+  of the axle (A. De Luca,
   G. Oriolo and C. Samson, "Feedback control of a nonholonomic car-like
   robot", in *Robot Motion Planning and Control*, LNCIS 229, Springer 1998;
   B. Siciliano et al., *Robotics: Modelling, Planning and Control*, Springer
@@ -25,19 +26,76 @@ Two kinematic laws (`KINEMATIC_LAWS`) differ in where h of (14) is taken:
   laws agree where e = 0.
 """
 
+import abc
+import dataclasses
+from typing import ClassVar
+
 import jax
 import jax.numpy as jnp
 from jax import Array
 
 from wmrjax._infra.fusion import materialize
+from wmrjax._infra.named import Named
 from wmrjax.control.gains import Gains
-from wmrjax.control.layers import LAYERS, Layers
+from wmrjax.control.layers import Layers, SmoothLayers
 from wmrjax.model.kinematics import heading, pose_rate
 from wmrjax.model.robot import RobotParams, mass_entries
 from wmrjax.model.signals import TargetState
 
 ZETA1_GUARD = 1e-3  # m: |ζ1| floor inside h⁻¹, so a singular h gives large, finite commands
-KINEMATIC_LAWS = ("paper", "point")  # where h is taken: at ζ (15) or at ζ_d; see the docstring
+
+
+class KinematicLaw(Named, option="kinematic_law"):
+    """Base of the outer laws: where h of (14) is taken; subclass it as a
+    `@dataclass(frozen=True)`. `KinematicLaw.of(name)` makes a named one ("paper", "point").
+
+    Attributes:
+        singular: (class attribute) whether h is singular where the target is on the
+            axle line (ζ1 = 0), so that the rollout's limit and barrier on ζ1 apply.
+    """
+
+    singular: ClassVar[bool]
+
+    @abc.abstractmethod
+    def decoupling_point(self, zeta: Array, model: RobotParams) -> Array:
+        """The ζ (2,) m at which `solve_h` takes h, for the target at ζ (2,) m."""
+
+    @abc.abstractmethod
+    def braked_part(self, feedback: Array) -> Array:
+        """The components of the feedback Λe (2,) m/s that a braking bound limits."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TargetLaw(KinematicLaw, name="paper"):
+    """h at ζ, the target seen from the robot: the printed (15); singular on the axle line."""
+
+    singular = True
+
+    def decoupling_point(self, zeta: Array, model: RobotParams) -> Array:
+        """ζ itself."""
+        return zeta
+
+    def braked_part(self, feedback: Array) -> Array:
+        """All of it, (2,): h(ζ) also turns lateral feedback into forward speed (the ζ2/b
+        term of `solve_h`), so the whole vector is a closing speed."""
+        return feedback
+
+
+@dataclasses.dataclass(frozen=True)
+class LookAheadLaw(KinematicLaw, name="point"):
+    """h at ζ_d = (C, 0): steers the velocity of the look-ahead point P; never singular."""
+
+    singular = False
+
+    def decoupling_point(self, zeta: Array, model: RobotParams) -> Array:
+        """ζ_d = (C, 0)."""
+        return jnp.stack([model.c, jnp.zeros_like(model.c)])
+
+    def braked_part(self, feedback: Array) -> Array:
+        """The forward component alone, (1,): the forward speed is set by the forward
+        feedback alone and the yaw rate by the lateral one alone, so the lateral feedback
+        asks for a yaw rate, which braking does not limit."""
+        return feedback[:1]
 
 
 def _rotate_into_body(heading: tuple[Array, Array], vec: Array) -> Array:
@@ -71,21 +129,6 @@ def solve_h(zeta: Array, rhs: Array, robot: RobotParams) -> Array:
     return jnp.stack([total + diff, total - diff]) / 2
 
 
-def _check_law(kinematic_law: str) -> None:
-    if kinematic_law not in KINEMATIC_LAWS:
-        raise ValueError(
-            f"kinematic_law must be one of {list(KINEMATIC_LAWS)}, got {kinematic_law!r}"
-        )
-
-
-def decoupling_point(zeta: Array, kinematic_law: str, model: RobotParams) -> Array:
-    """The ζ (2,) m at which `solve_h` takes h: ζ itself ("paper") or ζ_d = (C, 0) ("point")."""
-    _check_law(kinematic_law)
-    if kinematic_law == "paper":
-        return zeta
-    return jnp.stack([model.c, jnp.zeros_like(model.c)])
-
-
 def braking_speed(model: RobotParams) -> Array:
     """sqrt(2 a C), m/s: the closing speed that the model robot cancels within its
     look-ahead distance C at its full deceleration a = r·L/(m11 + m12) (both wheels at
@@ -113,22 +156,12 @@ def bounded_feedback(feedback: Array, speed_limit: Array) -> Array:
     return feedback / jnp.sqrt(1 + jnp.sum(feedback**2) * inverse**2)
 
 
-def braked_part(feedback: Array, kinematic_law: str) -> Array:
-    """The components of the feedback Λe (m/s) that a braking bound limits.
-
-    All of them, (2,), for "paper": its h(ζ) also turns lateral feedback into
-    forward speed (the ζ2/b term of `solve_h`), so the whole vector is a closing
-    speed. The forward one alone, (1,), for "point": there the forward speed is set
-    by the forward feedback alone and the yaw rate by the lateral one alone, so the
-    lateral feedback asks for a yaw rate, which braking does not limit.
-    """
-    _check_law(kinematic_law)
-    return feedback if kinematic_law == "paper" else feedback[:1]
-
-
-def bounded_closing_speed(feedback: Array, speed_limit: Array, kinematic_law: str) -> Array:
-    """The feedback (2,) m/s with its `braked_part` bounded to speed_limit (`bounded_feedback`)."""
-    braked = bounded_feedback(braked_part(feedback, kinematic_law), speed_limit)
+def bounded_closing_speed(
+    feedback: Array, speed_limit: Array, kinematic_law: KinematicLaw
+) -> Array:
+    """The feedback (2,) m/s with its `KinematicLaw.braked_part` bounded to speed_limit
+    (`bounded_feedback`)."""
+    braked = bounded_feedback(kinematic_law.braked_part(feedback), speed_limit)
     if braked.shape == feedback.shape:
         return braked
     return jnp.concatenate([braked, feedback[braked.shape[0] :]])
@@ -148,17 +181,17 @@ def velocity_command(
     gamma_hat: Array,
     gains: Gains,
     model: RobotParams,
-    layers: Layers = LAYERS["smooth"],
+    layers: Layers = SmoothLayers(),
     speed_limit: Array | None = None,
-    kinematic_law: str = "paper",
+    kinematic_law: KinematicLaw = TargetLaw(),
     pose_heading: tuple[Array, Array] | None = None,
 ):
     """v_c of (15) with the robust term χ̂ of (29): returns (v_c (2,) rad/s, e (2,) m).
 
-    layers: the boundary-layer variant of χ̂ (`wmrjax.control.layers.LAYERS`);
+    layers: the boundary-layer variant of χ̂ (`wmrjax.control.layers.Layers`);
     speed_limit: m/s, if given the feedback Λe is bounded to it (`bounded_feedback`;
-    for the point law its forward component only, `bounded_closing_speed`);
-    kinematic_law: where h is taken, "paper" or "point" (`KINEMATIC_LAWS`);
+    its `KinematicLaw.braked_part` only, `bounded_closing_speed`);
+    kinematic_law: where h is taken (`KinematicLaw`);
     pose_heading: (cos θ, sin θ) of the pose, if already computed; then θ = pose[2]
     is not read, and derivatives in θ flow through pose_heading only.
     """
@@ -172,7 +205,7 @@ def velocity_command(
     if speed_limit is not None:  # odd: the bound of -Λe is -(Λe's)
         feedback = bounded_closing_speed(feedback, speed_limit, kinematic_law)
     rhs = materialize(feedback - target_vel - chi_hat, gains.kappa)
-    return solve_h(decoupling_point(zeta, kinematic_law, model), rhs, model), e
+    return solve_h(kinematic_law.decoupling_point(zeta, model), rhs, model), e
 
 
 def velocity_command_and_rate(
@@ -184,9 +217,9 @@ def velocity_command_and_rate(
     gains: Gains,
     model: RobotParams,
     pose_heading: tuple[Array, Array],
-    layers: Layers = LAYERS["smooth"],
+    layers: Layers = SmoothLayers(),
     speed_limit: Array | None = None,
-    kinematic_law: str = "paper",
+    kinematic_law: KinematicLaw = TargetLaw(),
 ) -> tuple[Array, Array, Array]:
     """(v_c, v̇_c, e): the command, its exact time derivative (rad/s²) and the error.
 

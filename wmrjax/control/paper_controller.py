@@ -2,9 +2,8 @@
 
 import dataclasses
 
-from wmrjax._infra.validation import check_option
 from wmrjax.control.gains import check_gains, gain_space
-from wmrjax.control.kinematic_law import KINEMATIC_LAWS
+from wmrjax.control.kinematic_law import KinematicLaw, TargetLaw
 from wmrjax.control.protocol import Controller
 from wmrjax.params.space import ParamSpace
 
@@ -14,14 +13,15 @@ class PaperController(Controller):
     """Base of `Robust` and `FeedbackLinearization`; its parameters are `wmrjax.Gains`.
 
     Attributes:
-        kinematic_law: where the outer law takes h, "paper" (h(ζ) of (15), singular
-            on the axle line) or "point" (h(ζ_d), never singular): `wmrjax.control.kinematic_law`.
+        kinematic_law: where the outer law takes h, a `wmrjax.control.kinematic_law.KinematicLaw`:
+            `TargetLaw()` ("paper": h(ζ) of (15), singular on the axle line) or
+            `LookAheadLaw()` ("point": h(ζ_d), never singular). A name becomes its object.
     """
 
-    kinematic_law: str = "paper"
+    kinematic_law: KinematicLaw = TargetLaw()
 
     def __post_init__(self):
-        check_option("kinematic_law", self.kinematic_law, KINEMATIC_LAWS)
+        object.__setattr__(self, "kinematic_law", KinematicLaw.of(self.kinematic_law))
 
     def space(self) -> ParamSpace:
         """`wmrjax.control.gains.gain_space()`: the eight entries of `Gains`, positive,
@@ -34,5 +34,5 @@ class PaperController(Controller):
 
     @property
     def singular(self) -> bool:
-        """The paper's law (15) is singular on the axle line; the point law is not."""
-        return self.kinematic_law == "paper"
+        """Whether the kinematic law's h is singular on the axle line (`KinematicLaw.singular`)."""
+        return self.kinematic_law.singular

@@ -27,6 +27,8 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from wmrjax._infra.named import Named
+
 SMOOTH_WIDTH = 0.05  # width of the smooth corner, as a fraction of the limit
 
 
@@ -66,8 +68,9 @@ def smooth_saturation(torque: Array, limit: Array, width: float = SMOOTH_WIDTH) 
     return jnp.where(finite, clipped, torque)
 
 
-class Saturation(abc.ABC):
-    """Base class of motor models; subclass it as a `@dataclass(frozen=True)`."""
+class Saturation(Named, option="saturation"):
+    """Base class of motor models; subclass it as a `@dataclass(frozen=True)`.
+    `Saturation.of(name)` makes a named one ("hard", "smooth")."""
 
     @abc.abstractmethod
     def __call__(self, torque: Array, limit: Array) -> Array:
@@ -75,7 +78,7 @@ class Saturation(abc.ABC):
 
 
 @dataclasses.dataclass(frozen=True)
-class HardSaturation(Saturation):
+class HardSaturation(Saturation, name="hard"):
     """clip(τ, -L, L) (`hard_saturation`)."""
 
     def __call__(self, torque: Array, limit: Array) -> Array:
@@ -83,7 +86,7 @@ class HardSaturation(Saturation):
 
 
 @dataclasses.dataclass(frozen=True)
-class SmoothSaturation(Saturation):
+class SmoothSaturation(Saturation, name="smooth"):
     """The C∞ clip of `smooth_saturation`; width: of its corner, a fraction of the limit."""
 
     width: float = SMOOTH_WIDTH
@@ -94,9 +97,6 @@ class SmoothSaturation(Saturation):
 
     def __call__(self, torque: Array, limit: Array) -> Array:
         return smooth_saturation(torque, limit, self.width)
-
-
-SATURATIONS = {"hard": HardSaturation(), "smooth": SmoothSaturation()}  # the CLI's registry
 
 
 def scale_into_limit(torque: Array, limit: Array) -> tuple[Array, Array]:

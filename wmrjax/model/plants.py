@@ -12,15 +12,16 @@ import dataclasses
 
 from jax import Array
 
-from wmrjax._infra.validation import check_option
+from wmrjax._infra.named import Named
 from wmrjax.model import lagrangian, paper_plant
 from wmrjax.model.robot import RobotParams
 from wmrjax.model.scenario import Scenario
 from wmrjax.model.signals import Signals, signals_at
 
 
-class Plant(abc.ABC):
-    """Base class of plants; subclass it as a `@dataclass(frozen=True)`."""
+class Plant(Named, option="plant"):
+    """Base class of plants; subclass it as a `@dataclass(frozen=True)`.
+    `Plant.of(name)` makes a named one ("paper", "lagrangian")."""
 
     @abc.abstractmethod
     def __call__(
@@ -30,7 +31,7 @@ class Plant(abc.ABC):
 
 
 @dataclasses.dataclass(frozen=True)
-class PaperPlant(Plant):
+class PaperPlant(Plant, name="paper"):
     """The paper's kinematics (5) and dynamics (12) (`wmrjax.model.paper_plant.plant_rates`)."""
 
     def __call__(self, signals, pose, wheel_speed, torque, robot):
@@ -38,14 +39,11 @@ class PaperPlant(Plant):
 
 
 @dataclasses.dataclass(frozen=True)
-class LagrangianPlant(Plant):
+class LagrangianPlant(Plant, name="lagrangian"):
     """Dynamics derived from the kinetic energy (`wmrjax.model.lagrangian.plant_rates`)."""
 
     def __call__(self, signals, pose, wheel_speed, torque, robot):
         return lagrangian.plant_rates(signals, pose, wheel_speed, torque, robot)
-
-
-PLANTS = {"paper": PaperPlant(), "lagrangian": LagrangianPlant()}  # the registry the CLI reads
 
 
 def plant_derivative(
@@ -54,14 +52,12 @@ def plant_derivative(
     wheel_speed: Array,
     torque: Array,
     scenario: Scenario,
-    plant: str | Plant = "paper",
+    plant: Plant | str = PaperPlant(),
 ) -> tuple[Array, Array]:
     """(pose_dot (3,), wheel_accel (2,)) of the true robot `scenario.robot` at time t (s).
 
-    torque: (2,) N·m, applied as given (no saturation); plant: a `Plant`, or its
-    name in `PLANTS`: "paper" (the printed (12)) or "lagrangian".
+    torque: (2,) N·m, applied as given (no saturation); plant: a `Plant`, or the name
+    of one (`Plant.of`): "paper" (the printed (12)) or "lagrangian".
     """
-    if isinstance(plant, str):
-        check_option("plant", plant, PLANTS)
-        plant = PLANTS[plant]
+    plant = Plant.of(plant)
     return plant(signals_at(scenario, t), pose, wheel_speed, torque, scenario.robot)

@@ -83,8 +83,9 @@ def mass_solve(robot: RobotParams, force: Array) -> Array:
     return jnp.stack([m11 * force[0] - m12 * force[1], m11 * force[1] - m12 * force[0]]) / det
 
 
-def _skew_gain(robot: RobotParams) -> Array:
-    """m_G a r² / (2b), the coefficient of B(v) and Ω, kg·m²."""
+def coriolis_coefficient(robot: RobotParams) -> Array:
+    """m_G a r² / (2b), kg·m²: the coefficient of B(v) of (12) per unit μ = r(φ̇_R - φ̇_L)/2b,
+    and of Ω per unit (γ̇_R - γ̇_L)/2b."""
     return robot.m_g * robot.a * robot.r**2 / (2 * robot.b)
 
 
@@ -96,7 +97,7 @@ def _skew_apply(coef: Array, v: Array) -> Array:
 def coriolis_matrix(robot: RobotParams, wheel_speed: Array) -> Array:
     """B(v) of (12), (2, 2), kg·m²/s: skew-symmetric (Property 2, since Ṁ = 0)."""
     mu = robot.r * (wheel_speed[0] - wheel_speed[1]) / (2 * robot.b)
-    coef = _skew_gain(robot) * mu
+    coef = coriolis_coefficient(robot) * mu
     zero = jnp.zeros_like(coef)
     return jnp.stack([jnp.stack([zero, coef]), jnp.stack([-coef, zero])])
 
@@ -104,7 +105,7 @@ def coriolis_matrix(robot: RobotParams, wheel_speed: Array) -> Array:
 def coriolis_force(robot: RobotParams, wheel_speed: Array, velocity: Array) -> Array:
     """B(v) · velocity without forming B, N·m."""
     mu = robot.r * (wheel_speed[0] - wheel_speed[1]) / (2 * robot.b)
-    return _skew_apply(_skew_gain(robot) * mu, velocity)
+    return _skew_apply(coriolis_coefficient(robot) * mu, velocity)
 
 
 def slip_coupling_entries(robot: RobotParams) -> tuple[Array, Array]:
@@ -131,7 +132,7 @@ def slip_force(
     m_g, a, b, r = robot.m_g, robot.a, robot.b, robot.r
     omega_slip = (slip_vel[0] - slip_vel[1]) / (2 * b)
     q1, q2 = slip_coupling_entries(robot)
-    omega_term = _skew_apply(_skew_gain(robot) * omega_slip, wheel_speed)
+    omega_term = _skew_apply(coriolis_coefficient(robot) * omega_slip, wheel_speed)
     q_term = jnp.stack([q1 * slip_acc[0] + q2 * slip_acc[1], q2 * slip_acc[0] + q1 * slip_acc[1]])
     c_term = m_g * r / 2 * yaw_rate * slip_vel[2]
     g_term = m_g * a * r / (2 * b) * slip_acc[2]

@@ -8,11 +8,10 @@ adversary searches θ; `scenario(theta, base)` puts the moved leaves into a
 scenario (any scenario of the template's structure, so a batch is a vmap over
 (θ, base)).
 
-`SPACES` holds the named spaces of `python -m experiments.worst_case --space`.
+`wmrjax.registry.SPACES` names the spaces below for `python -m experiments.worst_case --space`.
 """
 
 import math
-from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -146,10 +145,3 @@ def broad() -> ScenarioSpace:
             **model,
         },
     )
-
-
-SPACES: dict[str, Callable[[], ScenarioSpace]] = {
-    "paper_box": paper_box,
-    "knots": knot_box,
-    "broad": broad,
-}

@@ -24,11 +24,10 @@ from jax import Array
 from wmrjax._infra.devices import map_chunks
 from wmrjax._infra.numerics import worst_index
 from wmrjax.control.protocol import Controller
-from wmrjax.control.saturation import HardSaturation, Saturation
-from wmrjax.model.plants import PaperPlant, Plant
 from wmrjax.search.scenario_space import ScenarioSpace
 from wmrjax.sim.costs import CostConfig, Costs
 from wmrjax.sim.rollout import rollout_batch
+from wmrjax.sim.settings import Settings
 
 # objective: (the Costs field it reads, the surrogate's charge per second at the barrier
 # or lost to divergence, in the field's units per s: the worst of a healthy second)
@@ -42,19 +41,19 @@ OBJECTIVES = {
 class Attack(NamedTuple):
     """What a search maximises: `objective` of the rollouts of a fixed controller.
 
-    Fields: objective (a key of `OBJECTIVES`); controller and params, the controller
-    attacked; plant and saturation; dt, t_final: s; cost: its error_start and settle
-    say where ISE and max ‖e‖ count from.
+    Attributes:
+        objective: a key of `OBJECTIVES`.
+        controller: the `wmrjax.Controller` attacked.
+        params: its parameters (fixed).
+        settings: how every rollout runs, a `wmrjax.Settings` (default 12 s at 1 ms,
+            ISE from 3 s); its cost's error_start and settle say where ISE and
+            max ‖e‖ count from.
     """
 
     objective: str
     controller: Controller
     params: object
-    dt: float = 1e-3
-    t_final: float = 12.0
-    cost: CostConfig = CostConfig(error_start=3.0)
-    plant: Plant = PaperPlant()
-    saturation: Saturation = HardSaturation()
+    settings: Settings = Settings(t_final=12.0, cost=CostConfig(error_start=3.0))
 
 
 def attack_scores(costs: Costs, attack: Attack) -> tuple[Array, Array]:
@@ -65,23 +64,14 @@ def attack_scores(costs: Costs, attack: Attack) -> tuple[Array, Array]:
     field, charge = OBJECTIVES[attack.objective]
     metric = getattr(costs, field)
     defined = jnp.where(jnp.isfinite(metric), metric, 0.0)
-    surrogate = defined + charge * (costs.barrier + attack.t_final - costs.t_end)
+    surrogate = defined + charge * (costs.barrier + attack.settings.t_final - costs.t_end)
     value = jnp.where(costs.diverged, jnp.inf, metric)
     return value, surrogate
 
 
 def _costs(attack: Attack, space: ScenarioSpace, thetas: Array) -> Costs:
     scenarios = jax.vmap(space.scenario)(thetas)
-    return rollout_batch(
-        attack.controller,
-        attack.params,
-        scenarios,
-        plant=attack.plant,
-        saturation=attack.saturation,
-        dt=attack.dt,
-        t_final=attack.t_final,
-        cost=attack.cost,
-    )
+    return rollout_batch(attack.controller, attack.params, scenarios, attack.settings).costs
 
 
 def evaluator(attack: Attack, space: ScenarioSpace):

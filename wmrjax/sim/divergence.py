@@ -42,8 +42,8 @@ class DivergenceLimits(NamedTuple):
     Attributes:
         error_max: m, bound on ‖e‖ (the paper's start has ‖e‖ = 3.5 m).
         zeta1_min: m, bound on |ζ1|, the target's distance ahead of the axle
-            (h of (14) is singular at ζ1 = 0); it applies to the paper's
-            kinematic law only (`wmrjax.control.kinematic_law.KINEMATIC_LAWS`).
+            (h of (14) is singular at ζ1 = 0); it applies to a kinematic law
+            with a singular h only (`wmrjax.control.kinematic_law.KinematicLaw.singular`).
         wheel_speed_max: rad/s, bound on |φ̇_R|, |φ̇_L| (10³ rad/s is 50 m/s at the rim).
         adaptive_max: bound on every entry of the controller's state (the robust
             controller's Γ̂, m/s, and Ŷ, N·m).

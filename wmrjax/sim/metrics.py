@@ -14,7 +14,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from wmrjax._infra.numerics import safe_sqrt
-from wmrjax.sim.rollout import Trajectory
+from wmrjax.sim.solution import Trajectory
 
 
 class Metrics(NamedTuple):

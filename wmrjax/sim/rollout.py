@@ -1,17 +1,19 @@
 """Closed-loop rollouts: RK4 steps over plant + controller, scanned in blocks.
 
-`rollout(controller, params, scenario, plant=..., saturation=..., save=...)` is
-the one rollout: with `SaveAt(steps=True)` it records a `Trajectory`; by default
-it accumulates the integrated `Costs` in the scan carry and stores nothing per
-step. `rollout_batch` vmaps it over scenarios, split over all devices. The
-controller, plant and saturation are objects (`wmrjax.Controller`,
-`wmrjax.Plant`, `wmrjax.Saturation`); `simulate`, `tracking_cost` and their
-`_batch` forms (`wmrjax.shorthands`) take them by name. The steps are scanned in
-blocks of `BLOCK_STEPS`: a block evaluates the sines and cosines of the time
-signals exactly at its start, and each step advances them to its RK4 nodes by
-angle addition (`wmrjax.model.signals.rk4_nodes`: no transcendental per node). Blocks
-are checkpointed: reverse mode keeps one carry per block and recomputes one
-block at a time.
+`rollout(controller, params, scenario, settings, save=...)` is the one rollout and
+returns one `Solution`: the integrated `Costs`, accumulated in the scan carry,
+always; the `Trajectory` of every step with `SaveAt(steps=True)` (by default
+nothing is stored per step); and the values of the user's metrics
+(`Settings.metrics`, `wmrjax.Metric`), each accumulated in the carry from the
+`Sample` at the start of every healthy step. `rollout_batch` vmaps it over
+scenarios, split over all devices. The controller, plant and saturation are
+objects (`wmrjax.Controller`, `wmrjax.Plant`, `wmrjax.Saturation`); `simulate`,
+`tracking_cost` and their `_batch` forms (`wmrjax.shorthands`) take them by name.
+The steps are scanned in blocks of `BLOCK_STEPS`: a block evaluates the sines and
+cosines of the time signals exactly at its start, and each step advances them to its
+RK4 nodes by angle addition (`wmrjax.model.signals.rk4_nodes`: no transcendental per
+node). Blocks are checkpointed: reverse mode keeps one carry per block and recomputes
+one block at a time.
 
 A rollout whose next state is unhealthy (`wmrjax.sim.divergence.health`) is frozen
 at its last healthy state: every later sample repeats it, costs stop growing
@@ -45,10 +47,12 @@ from wmrjax.model.robot import RobotParams
 from wmrjax.model.scenario import Scenario
 from wmrjax.model.signals import Phases, Signals, clock, phases_at, rk4_nodes, signals_at
 from wmrjax.sim.checks import check_call
-from wmrjax.sim.costs import Costs, Totals, barrier_rate, integrated_costs
+from wmrjax.sim.costs import Totals, barrier_rate, integrated_costs
 from wmrjax.sim.divergence import Margins, crossing_fraction, health
 from wmrjax.sim.integrators import rk4
+from wmrjax.sim.metric import Sample, check_metrics
 from wmrjax.sim.settings import Settings, with_options
+from wmrjax.sim.solution import Solution, Trajectory
 from wmrjax.sim.stiffness import step_stiffness
 
 BLOCK_STEPS = 100  # steps between exact evaluations of the time signals (and per recomputation)
@@ -56,56 +60,10 @@ BLOCK_STEPS = 100  # steps between exact evaluations of the time signals (and pe
 
 @dataclasses.dataclass(frozen=True)
 class SaveAt:
-    """What `rollout` returns. steps: a `Trajectory` of every step; False (the
-    default): only the integrated `Costs`, nothing stored per step."""
+    """What `rollout` keeps besides the costs and metrics. steps: the `Trajectory` of
+    every step in `Solution.trajectory`; False (the default): nothing stored per step."""
 
     steps: bool = False
-
-
-class Trajectory(NamedTuple):
-    """A rollout sampled at every step, t = 0, dt, ..., t_final (N = n_steps + 1).
-
-    After divergence every sample repeats the last healthy one.
-
-    Attributes:
-        t: (N,) s.
-        pose: (N, 3) (x_M m, y_M m, θ rad), the axle midpoint M and the heading.
-        point: (N, 2) m, the tracked point P = M + c·(cos θ, sin θ), with the
-            controller's c (`scenario.estimate.c`): the point driven onto the target.
-        target: (N, 2) m, the target D, p_D(t).
-        error: (N, 2) m, e = ζ - (c, 0) = R(θ)(p_D - P), in the body frame.
-        s: (N, 2) rad/s, s = v - v_c.
-        v_c: (N, 2) rad/s, the wheel-speed command of the kinematic law (15).
-        wheel_speed: (N, 2) rad/s, v = (φ̇_R, φ̇_L).
-        torque: (N, 2) N·m, (τ_R, τ_L) applied to the wheels: the command
-            saturated to `scenario.robot.torque_limit`.
-        commanded_torque: (N, 2) N·m, what the controller asked for.
-        controller_state: the controller's state, its pytree with a leading (N,)
-            axis on every leaf (the robust controller's: `AdaptiveGains`, Γ̂ m/s
-            and Ŷ N·m; FL's: ()).
-        slip: (N, 3) m/s, (γ̇_R, γ̇_L, η̇), the true slips (unknown to the controller).
-        disturbance: (N, 2) N·m, τ_d.
-        diverged: () bool.
-        t_diverged: () s, as in `Costs`; +inf when the rollout stayed healthy.
-        reason: () int32 `wmrjax.sim.divergence.Reason`.
-    """
-
-    t: Array
-    pose: Array
-    point: Array
-    target: Array
-    error: Array
-    s: Array
-    v_c: Array
-    wheel_speed: Array
-    torque: Array
-    commanded_torque: Array
-    controller_state: Any
-    slip: Array
-    disturbance: Array
-    diverged: Array
-    t_diverged: Array
-    reason: Array
 
 
 class LoopState(NamedTuple):
@@ -129,9 +87,13 @@ class LoopState(NamedTuple):
 
 
 _PER_ROLLOUT = ("t", "diverged", "t_diverged", "reason")  # the fields not recorded per step
-_Sample = NamedTuple(  # what a step records: the per-sample fields of Trajectory
-    "_Sample", [(name, Array) for name in Trajectory._fields if name not in _PER_ROLLOUT]
+_Recorded = NamedTuple(  # what a step records: the per-sample fields of Trajectory
+    "_Recorded", [(name, Array) for name in Trajectory._fields if name not in _PER_ROLLOUT]
 )
+
+
+def _recorded(sample: Sample) -> _Recorded:
+    return _Recorded(**{name: getattr(sample, name) for name in _Recorded._fields})
 
 
 class _Carry(NamedTuple):
@@ -142,7 +104,8 @@ class _Carry(NamedTuple):
     max_error_sq_settled: Array  # m², max ‖e‖² over the healthy steps from `CostConfig.settle` on
     status: Array  # int32 Reason
     t_diverged: Array  # s, +inf while healthy
-    last: _Sample | None  # last recorded sample (frozen after divergence)
+    accumulators: tuple  # one per metric of Settings.metrics, () without
+    last: _Recorded | None  # last recorded sample (frozen after divergence)
 
 
 def _where(cond, a, b):
@@ -228,9 +191,10 @@ def closed_loop(controller: Controller, plant: Plant, saturate: Saturation):
     return vector_field
 
 
-def _sample(u: Signals, y: LoopState, evaluation: Evaluation, model: RobotParams) -> _Sample:
+def _sample(u: Signals, y: LoopState, evaluation: Evaluation, model: RobotParams) -> Sample:
     theta, out = y.pose[2], evaluation.control
-    return _Sample(
+    return Sample(
+        t=u.t,
         pose=y.pose,
         point=y.pose[:2] + model.c * jnp.stack([jnp.cos(theta), jnp.sin(theta)]),
         target=u.target.pos,
@@ -246,7 +210,9 @@ def _sample(u: Signals, y: LoopState, evaluation: Evaluation, model: RobotParams
     )
 
 
-def _rollout(params, scenario, cost, limits, *, controller, plant, saturation, dt, n_steps, record):
+def _rollout(
+    params, scenario, cost, limits, *, controller, plant, saturation, metrics, dt, n_steps, record
+):
     dtype = scenario.pose0.dtype
     vector_field = closed_loop(controller, plant, saturation)
     step = rk4(vector_field, dt)
@@ -265,7 +231,7 @@ def _rollout(params, scenario, cost, limits, *, controller, plant, saturation, d
         return barrier_rate(margins.zeta1, cost) if singular else jnp.zeros((), dtype)
 
     def sample_at(u, y):
-        return _sample(u, y, vector_field(u, y, args)[1], model)
+        return _recorded(_sample(u, y, vector_field(u, y, args)[1], model))
 
     block = min(BLOCK_STEPS, n_steps)
     n_blocks = -(-n_steps // block)  # the last block may run past n_steps: those steps are no-ops
@@ -284,6 +250,8 @@ def _rollout(params, scenario, cost, limits, *, controller, plant, saturation, d
         crossing = nodes[0].t + dt * crossing_fraction(carry.margins, margins_next, reason)
         phi = barrier(carry.margins) + barrier(margins_next)
         settled = alive & (nodes[0].t >= cost.settle)
+        # the step's start sample, built only for what uses it: no op without either
+        sample = _sample(nodes[0], y_in, evaluation, model) if record or metrics else None
         next_carry = _Carry(
             y=_where(healthy, y_next, carry.y),
             margins=_where(healthy, margins_next, carry.margins),
@@ -300,11 +268,11 @@ def _rollout(params, scenario, cost, limits, *, controller, plant, saturation, d
             ),
             status=jnp.where(alive, reason, carry.status),
             t_diverged=jnp.where(alive & (reason != 0), crossing, carry.t_diverged),
-            last=(
-                _where(alive, _sample(nodes[0], y_in, evaluation, model), carry.last)
-                if record
-                else None
+            accumulators=tuple(
+                _where(alive, metric.update(acc, sample, dt), acc)
+                for metric, acc in zip(metrics, carry.accumulators, strict=True)
             ),
+            last=_where(alive, _recorded(sample), carry.last) if record else None,
         )
         return (next_carry, next_phases), next_carry.last
 
@@ -326,24 +294,37 @@ def _rollout(params, scenario, cost, limits, *, controller, plant, saturation, d
         max_error_sq_settled=zero,
         status=status0,
         t_diverged=jnp.where(status0 != 0, zero, jnp.inf),
+        accumulators=tuple(metric.init(dtype) for metric in metrics),
         last=sample_at(u0, y0) if record else None,
     )
     starts = block * jnp.arange(n_blocks, dtype=jnp.int32)
     final, samples = jax.lax.scan(block_body, carry0, starts)
 
     t_final = n_steps * dt
-    if not record:
-        gain = controller.inner_gain(params, final.y.control_state, model)
-        totals = Totals(
-            error=final.y.cost_error,
-            transient_error=final.y.cost_transient,
-            torque=final.y.cost_torque,
-            barrier=final.barrier,
-            peak_torque=final.peak_torque,
-            max_error_sq_settled=final.max_error_sq_settled,
-            stiffness=zero if gain is None else step_stiffness(gain, scenario.robot, dt),
-        )
-        return integrated_costs(totals, cost, t_final, final.t_diverged, final.status)
+    gain = controller.inner_gain(params, final.y.control_state, model)
+    totals = Totals(
+        error=final.y.cost_error,
+        transient_error=final.y.cost_transient,
+        torque=final.y.cost_torque,
+        barrier=final.barrier,
+        peak_torque=final.peak_torque,
+        max_error_sq_settled=final.max_error_sq_settled,
+        stiffness=zero if gain is None else step_stiffness(gain, scenario.robot, dt),
+    )
+    costs = integrated_costs(totals, cost, t_final, final.t_diverged, final.status)
+    values = {
+        metric.name: metric.value(acc, costs.t_end)
+        for metric, acc in zip(metrics, final.accumulators, strict=True)
+    }
+    trajectory = None
+    if record:
+        trajectory = _trajectory(scenario, final, samples, sample_at, y0, n_steps, dt)
+    return Solution(costs=costs, trajectory=trajectory, metrics=values, reason=final.status)
+
+
+def _trajectory(scenario, final: _Carry, samples, sample_at, y0, n_steps, dt) -> Trajectory:
+    """The `Trajectory` from the blocks' recorded samples and the last carry."""
+    dtype, t_final = scenario.pose0.dtype, n_steps * dt
     diverged = final.status != 0
     u_last = signals_at(scenario, jnp.asarray(t_final, dtype))
     last = _where(diverged, final.last, sample_at(u_last, _where(diverged, y0, final.y)))
@@ -362,7 +343,8 @@ def _rollout(params, scenario, cost, limits, *, controller, plant, saturation, d
 
 
 _rollout_jit = jax.jit(
-    _rollout, static_argnames=("controller", "plant", "saturation", "dt", "n_steps", "record")
+    _rollout,
+    static_argnames=("controller", "plant", "saturation", "metrics", "dt", "n_steps", "record"),
 )
 
 
@@ -370,6 +352,7 @@ def _check_components(controller, settings: Settings, save) -> None:
     check_component("controller", controller, Controller)
     check_component("plant", settings.plant, Plant)
     check_component("saturation", settings.saturation, Saturation)
+    check_metrics(settings.metrics)
     if not isinstance(save, SaveAt):
         raise ValueError(f"save must be a wmrjax.SaveAt, got {save!r}")
 
@@ -382,17 +365,24 @@ def rollout(
     *,
     save: SaveAt = SaveAt(),
     **options,
-) -> Costs | Trajectory:
-    """Roll out one scenario with fixed-step RK4: its integrated `Costs`, or its `Trajectory`.
+) -> Solution:
+    """Roll out one scenario with fixed-step RK4: its `Solution`.
 
-    controller: a `wmrjax.Controller` (e.g. `wmrjax.Robust()`); params: its
-    parameters (a pytree shaped like `controller.default_params()`); scenario:
-    one `Scenario` (`rollout_batch` for a batch); settings: a `wmrjax.Settings`
-    (plant, saturation, dt, t_final, cost, limits; default `Settings()`), and
-    options: any of its fields as keywords, which replace those of `settings`
-    (`rollout(c, p, s, dt=5e-4)`); save: `SaveAt(steps=True)` for the
-    `Trajectory`, else the `Costs` (RK4 quadratures; differentiate `Costs.loss`
-    or any field with jax.grad / jax.jacfwd).
+    **Arguments:**
+
+    - `controller`: a `wmrjax.Controller` (e.g. `wmrjax.Robust()`).
+    - `params`: its parameters (a pytree shaped like `controller.default_params()`).
+    - `scenario`: one `Scenario` (`rollout_batch` for a batch).
+    - `settings`: a `wmrjax.Settings` (plant, saturation, dt, t_final, cost, limits,
+        metrics; default `Settings()`).
+    - `options`: any of its fields as keywords, which replace those of `settings`
+        (`rollout(c, p, s, dt=5e-4)`); another keyword is a TypeError.
+    - `save`: `SaveAt(steps=True)` to record the `Trajectory` too.
+
+    **Returns:** a `Solution`: `.costs` (RK4 quadratures; differentiate `.costs.loss`,
+    or any field, with jax.grad / jax.jacfwd), `.trajectory` (None unless recorded),
+    `.metrics` (the values of `settings.metrics` by name) and `.reason`.
+
     Works under jit (everything but params, scenario, cost and limits static),
     vmap and grad. Concrete bad inputs raise ValueError naming the field.
     """
@@ -415,6 +405,7 @@ def rollout(
         controller=controller,
         plant=settings.plant,
         saturation=settings.saturation,
+        metrics=settings.metrics,
         dt=float(settings.dt),
         n_steps=n_steps,
         record=save.steps,
@@ -429,8 +420,9 @@ def rollout_batch(
     *,
     save: SaveAt = SaveAt(),
     **options,
-):
-    """`rollout` vmapped over a batch of scenarios (a leading axis on every leaf).
+) -> Solution:
+    """`rollout` vmapped over a batch of scenarios: a `Solution` with a leading axis on
+    every leaf.
 
     settings, options, save: as in `rollout`. The batch is split over all devices
     (`wmrjax._infra.devices.over_devices`); a diverged scenario is only a flag. This

@@ -1,0 +1,57 @@
+"""The gradients of the batch-mean loss w.r.t. the gains, in reverse and forward mode,
+against the forward pass; and the float32 loss and gradient against the float64 ones."""
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import wmrjax as w
+from experiments.bench.timing import SIZES, cast, timed
+
+
+def gradients(size: str) -> dict:
+    """Forward- and reverse-mode gradients of the batch-mean loss, against the forward pass."""
+    jax.config.update("jax_enable_x64", True)
+    t_final, batch = SIZES[size]["t_final"], SIZES[size]["grad_batch"]
+    scenarios = w.sample_scenarios(jax.random.PRNGKey(0), batch)
+    space = w.gain_space()
+    theta = space.to_vector(w.Gains.paper())
+
+    def mean_loss(v, s):
+        return jnp.mean(w.tracking_cost_batch(space.to_params(v), s, t_final=t_final).loss)
+
+    f_compile, f_run, loss64 = timed(mean_loss, theta, scenarios)
+    j_compile, j_run, grad_fwd = timed(jax.jacfwd(mean_loss), theta, scenarios)
+    out = {
+        "batch": batch,
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        "forward_s": f_run,
+        "forward_compile_s": f_compile,
+        "forward_mode_s": j_run,
+        "forward_mode_ratio": j_run / f_run,
+        "forward_mode_compile_s": j_compile,
+    }
+    compiled = []
+    r_compile, r_run, grad_rev = timed(jax.grad(mean_loss), theta, scenarios, compiled_out=compiled)
+    memory = compiled[0].memory_analysis()
+    theta32, s32 = cast(theta, "float32"), cast(scenarios, "float32")
+    loss32, grad32 = jax.jit(jax.value_and_grad(mean_loss))(theta32, s32)
+    loss64, loss32, grad32 = float(loss64), float(loss32), np.asarray(grad32, float)
+    out |= {
+        "reverse_s": r_run,
+        "reverse_ratio": r_run / f_run,
+        "reverse_compile_s": r_compile,
+        "reverse_peak_bytes_xla": int(
+            memory.temp_size_in_bytes + memory.argument_size_in_bytes + memory.output_size_in_bytes
+        ),
+        "reverse_vs_forward_mode_max_rel": float(
+            np.max(np.abs(np.asarray(grad_rev) - grad_fwd) / np.abs(grad_fwd))
+        ),
+        "float32_loss_rel_diff": abs(loss32 - loss64) / abs(loss64),
+        "float32_grad_rel_diff": float(
+            np.max(np.abs(grad32 - np.asarray(grad_rev)) / np.abs(np.asarray(grad_rev)))
+        ),
+    }
+    return out

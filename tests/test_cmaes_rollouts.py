@@ -1,0 +1,44 @@
+"""CMA-ES's rollout accounting: each generation counts the scenario-rollouts that its
+population's loss runs (population × training batch), and no others."""
+
+import jax
+import numpy as np
+
+import tuning.cmaes
+import wmrjax as w
+from tuning.cmaes import cmaes_method
+from tuning.harness import run
+from tuning.objective import Batch, Floors, Objective, Weights, batch_costs, batch_loss
+
+POPULATION, GENERATIONS, BATCH = 4, 3, 2
+
+
+def test_cmaes_counts_the_rollouts_it_runs(tmp_path, monkeypatch):
+    ran = []  # scenario-rollouts, counted by the compiled program as it runs them
+
+    def counted(theta, scenarios, reference, objective):
+        loss, (terms, costs) = batch_loss(theta, scenarios, reference, objective)
+        jax.debug.callback(lambda diverged: ran.append(np.size(diverged)), costs.diverged)
+        return loss, (terms, costs)
+
+    monkeypatch.setattr(tuning.cmaes, "batch_loss", counted)
+    space, settings = w.gain_space(), w.Settings(dt=1e-3, t_final=0.5)
+    objective = Objective(w.Robust(), settings, Weights(), Floors(), space)
+    scenarios = w.sample_scenarios(jax.random.PRNGKey(0), BATCH)
+    batch = Batch(scenarios, batch_costs(w.Gains.paper(), scenarios, w.Robust(), settings))
+    method = cmaes_method(objective, sigma0=0.1, popsize=POPULATION, box=space.box(), seed=0)
+    _, history, _ = run(
+        method,
+        space.to_vector(w.Gains.paper()),
+        space=space,
+        iterations=GENERATIONS,
+        train_batch=lambda it: batch,
+        evaluate=lambda theta: {"heldout_loss": float(np.sum(np.square(theta)))},
+        eval_every=1,
+        checkpoint_every=0,
+        out_dir=tmp_path,
+        log=lambda line: None,
+    )
+    counts = [row["rollouts"] for row in history]
+    assert counts == [g * POPULATION * BATCH for g in range(GENERATIONS + 1)]
+    assert sum(ran) == counts[-1] == GENERATIONS * POPULATION * BATCH  # as many as it ran
