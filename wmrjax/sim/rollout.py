@@ -348,13 +348,29 @@ _rollout_jit = jax.jit(
 )
 
 
-def _check_components(controller, settings: Settings, save) -> None:
+def _checked(
+    caller: str, controller, params, scenario, settings, save, options, batch_ndim: int
+) -> tuple[Settings, int]:
+    """(the settings with `options` applied, the number of steps), after every check of
+    a `rollout` or `rollout_batch` call."""
+    settings = with_options(settings, options, caller)
     check_component("controller", controller, Controller)
     check_component("plant", settings.plant, Plant)
     check_component("saturation", settings.saturation, Saturation)
     check_metrics(settings.metrics)
     if not isinstance(save, SaveAt):
         raise ValueError(f"save must be a wmrjax.SaveAt, got {save!r}")
+    n_steps = check_call(
+        controller,
+        params,
+        scenario,
+        settings.dt,
+        settings.t_final,
+        limits=settings.limits,
+        cost=settings.cost,
+        batch_ndim=batch_ndim,
+    )
+    return settings, n_steps
 
 
 def rollout(
@@ -386,16 +402,8 @@ def rollout(
     Works under jit (everything but params, scenario, cost and limits static),
     vmap and grad. Concrete bad inputs raise ValueError naming the field.
     """
-    settings = with_options(settings, options, "rollout")
-    _check_components(controller, settings, save)
-    n_steps = check_call(
-        controller,
-        params,
-        scenario,
-        settings.dt,
-        settings.t_final,
-        limits=settings.limits,
-        cost=settings.cost,
+    settings, n_steps = _checked(
+        "rollout", controller, params, scenario, settings, save, options, batch_ndim=0
     )
     return _rollout_jit(
         params,
@@ -428,17 +436,8 @@ def rollout_batch(
     (`wmrjax._infra.devices.over_devices`); a diverged scenario is only a flag. This
     is the entry point the tuner uses too.
     """
-    settings = with_options(settings, options, "rollout_batch")
-    _check_components(controller, settings, save)
-    check_call(
-        controller,
-        params,
-        scenarios,
-        settings.dt,
-        settings.t_final,
-        limits=settings.limits,
-        cost=settings.cost,
-        batch_ndim=1,
+    settings, _ = _checked(
+        "rollout_batch", controller, params, scenarios, settings, save, options, batch_ndim=1
     )
     one = functools.partial(rollout, controller, settings=settings, save=save)
     return over_devices(lambda batch: jax.vmap(one, in_axes=(None, 0))(params, batch), scenarios)
