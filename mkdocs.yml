@@ -85,6 +85,7 @@ nav:
       - The model: model.md
       - Worst case and certificates: worst_case.md
       - A real robot: robot.md
+      - Identification on unlike logs: identification.md
       - Performance: performance.md
       - Architecture: architecture.md
   - API:

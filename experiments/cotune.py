@@ -12,6 +12,8 @@ with `wmrjax.LogNoise()` (1 cm, 0.01 rad, 1 %, 0.01 N·m), identifies it
 disturbance's bias and
 amplitude, with the Lagrangian plant as the model), and re-tunes from the deployed gains
 for what was found (`tuning.run.tune` with --scenario). Deployment 1 runs Gains.paper().
+An identification whose verdict fails (`wmrjax.verdict`) is not tuned for: a WARNING
+names its causes, the deployment's gains are kept for the next, and cotune exits 4.
 
 Compared on the real robot: Gains.paper(), the default tuner's gains (tuned on the guessed
 distribution, `python -m tuning.optimize`; --default-gains to reuse a run's), and an
@@ -24,7 +26,15 @@ import time
 from pathlib import Path
 
 from experiments.common import after_run, checked_out, make_parser, start_jax
-from tuning.cli import add_out_flags, add_quiet_flag, params_from_flag, progress
+from tuning.cli import (
+    DONE,
+    FAILED_IDENTIFICATION,
+    add_out_flags,
+    add_quiet_flag,
+    params_from_flag,
+    progress,
+    warn,
+)
 from wmrjax._infra.compile_cache import add_compile_cache_flag
 from wmrjax.io.export import FILE_NAMES
 
@@ -179,6 +189,7 @@ def main(argv=None) -> dict:
     from tuning.preflight import controller_of
     from tuning.run import tune
     from wmrjax import Gains, Robust
+    from wmrjax.identification.verdict import verdict
     from wmrjax.io.export import FORMATS, export_all
     from wmrjax.io.scenario_file import save_scenario
     from wmrjax.io.simulated_log import log_from_trajectory
@@ -205,8 +216,16 @@ def main(argv=None) -> dict:
                 log = log_from_trajectory(trajectory, seed=deployment)
                 scenario_file, fit = identified(log, step)
                 rows[-1]["identified_robot"] = {"m_g": float(fit.scenario.robot.m_g)}
-                gains = retune(scenario_file, gains_file, args.iterations, step / "tune", args)
-                gains_file = step / "tune" / "gains.json"
+                causes = verdict(fit).causes
+                rows[-1]["identification_causes"] = list(causes)
+                if causes:  # no tuning for a robot the fit cannot stand behind
+                    warn(
+                        f"deployment {deployment}: failed identification ({'; '.join(causes)})"
+                        ": its gains are kept for the next deployment, and cotune exits 4"
+                    )
+                else:
+                    gains = retune(scenario_file, gains_file, args.iterations, step / "tune", args)
+                    gains_file = step / "tune" / "gains.json"
             bar.update()
         if default is None:
             bar.set_postfix_str("default tuner")
@@ -253,4 +272,5 @@ def main(argv=None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    failed = any(row.get("identification_causes") for row in main()["deployments"])
+    raise SystemExit(FAILED_IDENTIFICATION if failed else DONE)

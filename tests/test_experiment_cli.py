@@ -15,6 +15,7 @@ from experiments import (
     plant_fidelity,
     sweep,
     torque_limits,
+    unlike_logs,
     unseen,
     worst_case,
 )
@@ -33,7 +34,9 @@ WRITING = {  # a script that writes to --out: the arguments of a small run, and 
 }
 
 
-@pytest.mark.parametrize("tool", [*WRITING, paper_scenario, plant_cost], ids=lambda m: m.__name__)
+@pytest.mark.parametrize(
+    "tool", [*WRITING, paper_scenario, plant_cost, unlike_logs], ids=lambda m: m.__name__
+)
 def test_help_ends_with_the_exit_statuses(tool, capsys):
     assert exit_status(tool.main, ["--help"]) == 0
     assert capsys.readouterr().out.rstrip().endswith(EXIT_HELP)

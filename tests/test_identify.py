@@ -32,12 +32,14 @@ def truth():
 
 @pytest.fixture(scope="module")
 def log(truth):
-    trajectory = simulate(Gains.paper(), truth, dt=1e-3, t_final=8.0)
-    return log_from_trajectory(trajectory, seed=0)
+    trajectory = simulate(Gains.paper(), truth, dt=1e-3, t_final=20.0)
+    return log_from_trajectory(trajectory, seed=3)
 
 
 @pytest.fixture(scope="module")
 def fit(log):
+    # the paper's slip and disturbance frequencies known (the default): this module tests
+    # the fit, its standard errors and files; tests/test_identify_global.py the search
     return identify(log, _guess())
 
 
@@ -49,8 +51,9 @@ def _entry(fit, name):
 @pytest.mark.slow
 def test_the_dynamics_and_the_excited_slips_are_found(fit, truth):
     true_dynamics = np.asarray(dynamics_of(truth.robot))
-    # 8 s pin them to a few percent (the 20 s log of the slow test to 5 %)
-    assert np.all(fit.dynamics_stderr < 0.05 * np.abs(true_dynamics)), fit.dynamics_stderr
+    # 20 s pin them to 5 %, and their standard errors within the verdict's 2.5 %
+    assert np.all(np.abs(fit.dynamics / true_dynamics - 1) < 0.05), (fit.dynamics, true_dynamics)
+    assert np.all(fit.dynamics_stderr < 0.025 * np.abs(true_dynamics)), fit.dynamics_stderr
     assert np.all(np.abs(fit.dynamics - true_dynamics) <= 4 * fit.dynamics_stderr)
     for name, value in [
         ("robot.m_g", 13.0),
@@ -164,16 +167,6 @@ def test_replay_works_under_jit_vmap_and_grad(log, truth):
     for start, row in zip(starts, batched, strict=True):  # vmap: a loop
         alone = replay(truth, PaperPlant(), start, t, torque, 2)
         np.testing.assert_allclose(row, alone, rtol=1e-12)
-
-
-@pytest.mark.slow
-def test_a_20_s_log_finds_the_dynamics_within_5_percent(truth):
-    log = log_from_trajectory(simulate(Gains.paper(), truth, dt=1e-3, t_final=20.0), seed=3)
-    fit = identify(log, _guess())
-    true_dynamics = np.asarray(dynamics_of(truth.robot))
-    assert np.all(np.abs(fit.dynamics / true_dynamics - 1) < 0.05), (fit.dynamics, true_dynamics)
-    assert np.all(np.abs(fit.dynamics - true_dynamics) <= 4 * fit.dynamics_stderr)
-    assert abs(_entry(fit, "robot.m_g")[0] / 13.0 - 1) < 0.05
 
 
 @pytest.mark.slow

@@ -65,7 +65,11 @@ def test_a_fit_that_explains_its_log_passes():
             "on the box: robot.m_g = 995",
             "1/100 to 100 times",
         ),
-        (dict(converged=False), "evaluation limit (8) before converging", "--max-evaluations"),
+        (
+            dict(converged=False),
+            "evaluation limit before converging (8 evaluations",
+            "--max-evaluations",
+        ),
     ],
 )
 def test_each_cause_fails_the_fit_and_says_what_to_try(changes, cause, advice):
@@ -146,13 +150,16 @@ def _heavy():
     return paper._replace(robot=paper.robot.scaled_inertia(1.3))
 
 
-def test_a_base_that_is_the_truth_passes_with_no_better_prediction():
+def test_a_base_that_is_the_truth_needs_no_better_prediction():
     base = figure_eight(guess_scenario())
     fit = identify(_log(base), base)
     p = fit.prediction
     assert p.identified_m > 0.5 * p.base_m  # no better than the base: the waiver is needed
     assert np.all(fit.base_residual_rms_sigma <= 1.5) and np.all(fit.residual_rms_sigma <= 1.5)
-    assert not verdict(fit).failed, verdict(fit)
+    # no prediction cause: the waiver holds; 6 s pin the dynamics only to a few per cent,
+    # which the precision check (relative standard errors within 2.5 %) may fail alone
+    causes = verdict(fit).causes
+    assert all(cause.startswith("the log does not pin the robot to 5 %") for cause in causes)
 
 
 def test_a_log_too_short_for_a_prediction_is_judged_on_the_rest():
@@ -173,17 +180,16 @@ def test_a_log_too_short_for_a_prediction_is_judged_on_the_rest():
 
 @pytest.mark.slow
 def test_a_log_with_five_times_the_noise_it_is_told_fails():
-    fit = identify(_log(_heavy(), noise=LogNoise(pose_m=0.05)), figure_eight(guess_scenario()))
+    log = _log(_heavy(), noise=LogNoise(pose_m=0.05))
+    fit = identify(log, figure_eight(guess_scenario()), noise=LogNoise())  # told 1 cm
     result = verdict(fit)
-    assert result.failed and len(result.causes) == 1, result
-    assert result.causes[0].startswith("residual RMS above 1.5 noise levels: x 4.")
-    assert "--pose-noise" in result.advice
-    told = identify(
-        _log(_heavy(), noise=LogNoise(pose_m=0.05)),
-        figure_eight(guess_scenario()),
-        noise=LogNoise(pose_m=0.05),
+    assert result.failed and result.causes[0].startswith(
+        "residual RMS above 1.5 noise levels: x 4."
     )
-    assert not verdict(told).failed, verdict(told)
+    assert "--pose-noise" in result.advice
+    read = identify(log, figure_eight(guess_scenario()))  # the levels read off the log
+    assert abs(read.noise.pose_m / 0.05 - 1) < 0.15, read.noise
+    assert not any(c.startswith("residual") for c in verdict(read).causes), verdict(read)
 
 
 @pytest.mark.slow
@@ -205,8 +211,10 @@ def test_step_slips_that_the_sinusoids_cannot_hold_fail():
 def test_a_lagrangian_robot_identified_with_the_paper_plant_fails():
     fit = identify(_log(_heavy(), t_final=10.0, plant="lagrangian"), figure_eight(guess_scenario()))
     result = verdict(fit)
-    # the residuals pass here (1.1 noise levels at most): only m_G on its box tells
-    assert result.causes == ("on the box: robot.m_g = 0.1",), result
+    # the residuals pass here (1.1 noise levels at most): m_G on its box tells (and the
+    # loose standard errors of the dynamics it leaves)
+    assert result.failed and "on the box: robot.m_g = 0.1" in result.causes, result
+    assert not any(c.startswith("residual") for c in result.causes), result
     assert "--plant" in result.advice
 
 
@@ -226,7 +234,7 @@ def test_the_experiment_reports_each_verdict(tmp_path, capsys):
 
     (tmp_path / "identification.json").write_text("an earlier run's")
     (tmp_path / "notes.txt").write_text("kept")
-    result = main(["--seeds", "1", "--t-final", "6", "--out", str(tmp_path), "--overwrite"])
+    result = main(["--seeds", "1", "--out", str(tmp_path), "--overwrite"])  # 20 s: within 5 %
     assert [v["failed"] for v in result["verdicts"]] == [False]
     assert "verdict passed" in capsys.readouterr().out
     assert json.loads((tmp_path / "identification.json").read_text())["verdicts"][0]["causes"] == []

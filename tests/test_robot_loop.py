@@ -11,6 +11,7 @@ from tuning.identify import main as identify_main
 from wmrjax import Gains, figure_eight, paper_scenario, simulate
 from wmrjax.identification.leaves import guess_scenario
 from wmrjax.identification.spread import load_identified
+from wmrjax.identification.verdict import Verdict
 from wmrjax.io.csv_log import write_csv
 from wmrjax.io.export import load_exported
 from wmrjax.io.ros_bag import write_bag
@@ -83,7 +84,10 @@ def test_identify_refuses_a_non_empty_out_and_overwrite_removes_only_its_files(
     assert not (out / "identification.png").exists()  # the earlier run's plot: removed
     found = read_json(out / "identified.json")
     assert found["verdict"]["failed"]
-    assert "the solver stopped at its evaluation limit (1)" in found["verdict"]["causes"][-1]
+    assert (
+        "the solver stopped at its evaluation limit before converging"
+        in found["verdict"]["causes"][-1]
+    )
     assert "WARNING: failed identification: the solver stopped at its evaluation limit" in err
     assert "more --max-evaluations" in err and "--accept-failed-identification" in err
     with pytest.raises(ValueError, match="is a failed identification"):
@@ -95,7 +99,9 @@ def test_identify_shows_its_progress_unless_quiet(tmp_path, capsys, csv_log):
     argv = [str(csv_log), "--no-plots", "--max-evaluations", "2"]
     assert identify_main([*argv, "--out", str(tmp_path / "shown")]) == 4
     err = capsys.readouterr().err
-    assert "solver evaluations (at most 2): " in err and "2eval" in err and "cost " in err
+    count = read_json(tmp_path / "shown" / "identified.json")["evaluations"]  # every stage's
+    assert "solver evaluations (at most 2 per local solve): " in err and "cost " in err
+    assert f"{count}eval" in err
     assert identify_main([*argv, "--out", str(tmp_path / "quiet"), "--quiet"]) == 4
     assert "solver evaluations" not in capsys.readouterr().err
 
@@ -112,12 +118,16 @@ def test_a_plot_that_fails_after_the_result_exits_5(tmp_path, capsys, csv_log, m
         raise RuntimeError("no display")
 
     monkeypatch.setattr(tuning.identify, "plot_replay", broken)
+    # a passing verdict (a 4 s log does not pin the robot to the verdict's 2.5 %): the
+    # plot's failure is what is tested
+    passing = Verdict(False, (), "", ())
+    monkeypatch.setattr(tuning.identify, "verdict", lambda fit: passing)
     out = tmp_path / "id"
     assert identify_main([str(csv_log), "--out", str(out), "--quiet"]) == 5
     assert "WARNING: identification.png failed (RuntimeError: no display)" in (
         capsys.readouterr().err
     )
-    assert not read_json(out / "identified.json")["verdict"]["failed"]
+    assert "robot" in read_json(out / "identified.json")  # the result is written
 
 
 @pytest.mark.parametrize(
@@ -149,8 +159,8 @@ def test_tuner_checks_the_robot_loop_settings(settings, message):
 @pytest.mark.slow
 def test_a_bag_is_identified_from_the_command_line(tmp_path):
     log = log_from_trajectory(
-        simulate(Gains.paper(), logged_scenario(), dt=1e-3, t_final=6.0), seed=0
-    )
+        simulate(Gains.paper(), logged_scenario(), dt=1e-3, t_final=20.0), seed=0
+    )  # 20 s: the dynamics' standard errors within the verdict's 2.5 %
     write_bag(log, tmp_path / "run", version=2, storage="mcap")
     save_scenario(figure_eight(guess_scenario()), tmp_path / "base.json")
     out = tmp_path / "id"
@@ -191,7 +201,12 @@ def test_the_tuner_tunes_for_an_identified_scenario_and_exports(tmp_path):
     assert result["heldout_scenarios"] == ["identified", "drawn_0"]
     gains = Gains.load(tmp_path / "tune" / "gains.json")
     ros2 = (tmp_path / "tune" / "gains_ros2.yaml").read_text()
-    assert ros2.splitlines()[1] == "/robot/tracker:" and "ros__parameters:" in ros2
+    lines = [line for line in ros2.splitlines() if not line.startswith("#")]  # after the header
+    assert lines[:2] == ["/robot/tracker:", "  ros__parameters:"]
+    assert "# tuned with the controller model (scenario.estimate): the scenario file's" in ros2
+    assert read_json(tmp_path / "tune" / "result.json")["controller_model"]["estimate"] == (
+        _scenario_dict()["estimate"] | {"torque_limit": float("inf")}
+    )
     for name in ("gains_ros2.yaml", "gains.yaml"):
         assert Gains.from_dict(load_exported(tmp_path / "tune" / name)).to_dict() == gains.to_dict()
 
@@ -213,5 +228,8 @@ def test_cotuning_runs_end_to_end(tmp_path):
     assert [row["deployment"] for row in result["deployments"]] == [1, 2]
     assert set(result["references"]) == {"Gains.paper()", "default tuner", "oracle"}
     assert "identified_robot" in result["deployments"][0]
+    # 4 s logs do not pin the robot: the verdict fails them, and the gains are kept
+    assert result["deployments"][0]["identification_causes"]
+    assert result["deployments"][1]["gains"] == result["deployments"][0]["gains"]
     assert (tmp_path / "co" / "gains_ros2.yaml").exists()
     assert (tmp_path / "co" / "cotune.png").stat().st_size > 0

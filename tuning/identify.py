@@ -13,15 +13,27 @@ solver, the Jacobian by JAX). Writes identified.json (the true robot as "robot" 
 2 s open-loop prediction errors, the verdict) and identification.png (logged against
 replayed pose and wheel speeds) to --out.
 
+The identified scenario's task is the log's: its target (target_x, target_y) fitted as
+the scenario's target form, a WARNING where that form cannot hold it, and the robot's
+first logged pose; a log without a target keeps the base's task, and says so. Its
+controller model (scenario.estimate) is the identified robot, or the base's with
+--keep-base-estimate; identified.json's "task" says which.
+
 The verdict: a fit fails where its residuals are above 1.5 noise levels on a channel,
 where its 2 s prediction error is not at most half the base's (unless the base already
-explains the log), where an identifiable entry ends on its box, or where the solver
-stops at --max-evaluations. A failed fit prints a WARNING for each cause and what to
-try, writes identified.json marked failed (tuning.optimize --scenario refuses it unless
---accept-failed-identification), and exits 4.
+explains the log), where an identifiable entry ends on its box, where two local solves
+fit equally well with dynamics more than 5 % apart (the log does not determine the
+robot), where the held-out windows' residuals are far above the fitted ones' (overfit),
+where M's entries or B's coefficient have standard errors above 2.5 %, or where the solver
+stops at --max-evaluations. The slip and disturbance frequencies are the base's unless
+--search, which fits them and their phases from a global search over 0.1–2 rad/s. A
+failed fit prints a WARNING for each cause and what to try, writes identified.json marked
+failed (tuning.optimize --scenario refuses it unless --accept-failed-identification), and
+exits 4.
 """
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -44,15 +56,22 @@ from tuning.cli import (
 from tuning.outputs import write_json
 from wmrjax._infra.compile_cache import add_compile_cache_flag, enable_compile_cache
 from wmrjax.identification.identify import check_identify, identify
-from wmrjax.identification.leaves import DEFAULT_LEAVES, KNOT_LEAVES, guess_scenario, knotted
+from wmrjax.identification.leaves import (
+    DEFAULT_LEAVES,
+    KNOT_LEAVES,
+    SEARCH_LEAVES,
+    guess_scenario,
+    knotted,
+)
+from wmrjax.identification.noise_level import chosen_noise
 from wmrjax.identification.result import Identification
+from wmrjax.identification.task import logged_task
 from wmrjax.identification.verdict import verdict
-from wmrjax.identification.windows import STATE, TORQUE_CURVATURE
+from wmrjax.identification.windows import DEFAULT_HOLD, HOLDS, STATE, TORQUE_CURVATURE
 from wmrjax.io.csv_log import read_csv
 from wmrjax.io.robot_log import RobotLog
 from wmrjax.io.ros_bag import read_bag
 from wmrjax.io.scenario_file import load_scenario
-from wmrjax.io.simulated_log import LogNoise
 from wmrjax.registry import PLANTS
 
 WRITES = ("identified.json", "identification.png")  # what a run writes to --out
@@ -134,26 +153,47 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-evaluations",
         type=int,
         default=100,
-        help="of the residuals, for the solver (default: %(default)s)",
+        help="of the residuals, for the solver, per local solve (default: %(default)s)",
     )
-    noise = LogNoise()
+    p.add_argument(
+        "--search",
+        action="store_true",
+        help="fit the slip and disturbance frequencies and phases too, from a global search "
+        "over 0.1-2 rad/s (wmrjax.identification.search), for a log whose slips are not at "
+        "the base's frequencies; slower (minutes), and new: docs/identification.md",
+    )
+    p.add_argument(
+        "--starts",
+        type=int,
+        help="local solves, from the search's best starts (the second with the robot "
+        "doubled where the search finds one): two that fit equally well with other "
+        "dynamics fail the verdict (default: 2 with --search, else 1)",
+    )
+    p.add_argument(
+        "--hold-out",
+        type=int,
+        default=5,
+        metavar="K",
+        help="every K-th window is held out of the local solves and judged on after "
+        "(0: none; default: %(default)s)",
+    )
     p.add_argument(
         "--pose-noise",
         type=float,
-        default=noise.pose_m,
-        help="m, std of x and y (default: %(default)s)",
+        help="m, std of x and y (default: read off the log, wmrjax.identification.noise_level)",
     )
-    p.add_argument(
-        "--heading-noise",
-        type=float,
-        default=noise.heading_rad,
-        help="rad, std of θ (default: %(default)s)",
-    )
+    p.add_argument("--heading-noise", type=float, help="rad, std of θ (default: read off the log)")
     p.add_argument(
         "--wheel-speed-noise",
         type=float,
-        default=noise.wheel_speed_rel,
-        help="relative std of each wheel speed (default: %(default)s)",
+        help="relative std of each wheel speed (default: read off the log)",
+    )
+    p.add_argument(
+        "--torque-hold",
+        choices=HOLDS,
+        default=DEFAULT_HOLD,
+        help="the torque between logged samples: zoh, held until the next (a digital "
+        "controller logged at its rate), or linear between samples (default: %(default)s)",
     )
     p.add_argument("--pose-topic", help="bag: the pose topic (default: the one of its type)")
     p.add_argument("--joint-topic", help="bag: the JointState topic (default: the one)")
@@ -162,6 +202,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--left-joint", default="wheel_left_joint", help="bag: joint name (default: %(default)s)"
+    )
+    p.add_argument(
+        "--keep-base-estimate",
+        action="store_true",
+        help="keep the base's controller model (scenario.estimate) in the identified scenario "
+        "(default: the identified robot, the model a controller given the fit would hold)",
     )
     p.add_argument("--no-plots", dest="plots", action="store_false", help="skip the PNG")
     add_compile_cache_flag(p)
@@ -213,6 +259,8 @@ def main(argv=None) -> int:
         parser.error("--knot-step needs --knots")
     if args.knots and args.params and "slip.knots" not in args.params.split(","):
         parser.error("--knots replaces the slip sinusoids by knots: --params needs slip.knots")
+    if (args.starts is not None and args.starts < 1) or args.hold_out < 0:
+        parser.error(f"need --starts >= 1 and --hold-out >= 0, got {args.starts}, {args.hold_out}")
     jax.config.update("jax_enable_x64", True)
     if args.compile_cache:
         enable_compile_cache()
@@ -223,10 +271,19 @@ def main(argv=None) -> int:
             base = knotted(base, log, args.knots, args.knot_step)
         if args.params:
             leaves = tuple(args.params.split(","))
+        elif args.knots:
+            leaves = KNOT_LEAVES
         else:
-            leaves = KNOT_LEAVES if args.knots else DEFAULT_LEAVES
+            leaves = SEARCH_LEAVES if args.search else DEFAULT_LEAVES
+        noise, noise_record = chosen_noise(
+            log,
+            pose_m=args.pose_noise,
+            heading_rad=args.heading_noise,
+            wheel_speed_rel=args.wheel_speed_noise,
+        )
         settings = dict(
-            noise=LogNoise(args.pose_noise, args.heading_noise, args.wheel_speed_noise, 0.0),
+            noise=noise,
+            hold=args.torque_hold,
             window=args.window,
             substeps=args.substeps,
             torque_curvature=args.torque_curvature,
@@ -237,7 +294,8 @@ def main(argv=None) -> int:
     except (ValueError, OSError, ImportError) as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)  # as parser.error, returned
         return USAGE
-    limit = f"solver evaluations (at most {args.max_evaluations})"  # no time left: a limit only
+    # no time left to show: a limit only
+    limit = f"solver evaluations (at most {args.max_evaluations} per local solve)"
     evaluations = progress(None, limit, quiet=args.quiet, unit="eval")
     with evaluations:
 
@@ -245,11 +303,29 @@ def main(argv=None) -> int:
             evaluations.set_postfix_str(f"cost {cost:.6g}", refresh=False)
             evaluations.update(1)
 
-        fit = identify(log, base, leaves, plant=PLANTS[args.plant], on_evaluation=show, **settings)
+        fit = identify(
+            log,
+            base,
+            leaves,
+            plant=PLANTS[args.plant],
+            on_evaluation=show,
+            search=args.search,
+            starts=args.starts,
+            hold_out=args.hold_out,
+            **settings,
+        )
+    scenario, task = logged_task(fit.scenario, log, keep_estimate=args.keep_base_estimate)
+    fit = dataclasses.replace(fit, scenario=scenario)  # the task: the log's, the model: the fit's
     judged = verdict(fit)
-    result = {**fit.to_dict(), "log": str(args.log), "plant": args.plant}
+    result = {**fit.to_dict(), "task": task.to_dict(), "log": str(args.log), "plant": args.plant}
+    result["noise"] = noise_record
     write_json(out / "identified.json", result)
     _report(fit, judged, args.window)
+    print(_noise_report(noise_record))
+    for line in task.notes:
+        print(f"task: {line}")
+    for line in task.warnings:
+        warn(line)
     print(f"wrote {out / 'identified.json'}")
     status = DONE
     if args.plots:
@@ -273,15 +349,32 @@ def main(argv=None) -> int:
     return status
 
 
+def _noise_report(record: dict) -> str:
+    """The noise levels used, where each came from, and the log's own, on one line."""
+    used = ", ".join(f"{n} {v:.4g} ({record['source'][n]})" for n, v in record["used"].items())
+    logs = record["from_log"]
+    own = "not readable" if logs is None else ", ".join(f"{n} {v:.4g}" for n, v in logs.items())
+    return f"noise levels used: {used}; read off the log: {own}"
+
+
 def _report(fit: Identification, judged, window: float) -> None:
     """The table, the counts, the residuals, the predictions and the verdict, on stdout."""
     print(_table(fit))
     print(
-        f"{fit.windows} windows of {window} s ({fit.windows_left_out} left out), "
-        f"{fit.evaluations} evaluations, {fit.wall_s:.1f} s: {fit.solver}"
+        f"{fit.windows} windows of {window} s ({fit.windows_left_out} left out, "
+        f"{fit.gaps_bridged} gaps bridged), {fit.samples} samples ({fit.samples_left_out} "
+        f"left out), torque {fit.torque_hold}, {fit.evaluations} evaluations, "
+        f"{fit.wall_s:.1f} s: {fit.solver}"
     )
     over_noise = dict(zip(STATE, np.round(fit.residual_rms_sigma, 4).tolist(), strict=True))
     print("residual RMS / noise: " + json.dumps(over_noise))
+    print(f"slip model: {fit.slip_model}")
+    for start in fit.starts:
+        dynamics = ", ".join(f"{v:.4g}" for v in start.dynamics)
+        print(f"local solve from {start.label}: cost {start.cost:.6g}, dynamics {dynamics}")
+    if fit.held_out_rms_sigma is not None:
+        held = dict(zip(STATE, np.round(fit.held_out_rms_sigma, 4).tolist(), strict=True))
+        print("held-out windows' residual RMS / noise: " + json.dumps(held))
     if fit.prediction:
         print(
             f"{fit.prediction.horizon_s:g} s open-loop prediction, RMS position error: base "

@@ -51,7 +51,8 @@ EPILOG = (
 files written to --out:
   config.json              every setting of the run: a valid --config file, read by --resume
   result.json              every held-out metric before and after, per scenario and on average,
-                           at dt and at dt/4 (the dt/4 check), the objective, gains, wall times
+                           at dt and at dt/4 (the dt/4 check), the objective, gains, wall times,
+                           the controller model tuned with ("controller_model")
   history.csv              one row per iteration: loss, gradient norm, the parameters (named
                            by path, e.g. lam1), held-out loss
   gains.json               the tuned parameters, by field (wmrjax.Gains.load reads the
@@ -59,8 +60,9 @@ files written to --out:
                            gains_cmaes.json as well with --method both; after a
                            fallback (below) gains_final.json: the tuner's own final ones
   gains.yaml, gains_ros2.yaml   with --export yaml,ros2: the returned gains as YAML and as a
-                           ROS 2 parameter file, units in comments (wmrjax.io.export);
-                           written after result.json and history.csv, as the plots are
+                           ROS 2 parameter file, units in comments (wmrjax.io.export), the
+                           controller model tuned with in the header; written after
+                           result.json and history.csv, as the plots are
   checkpoint_<method>.pkl  the optimiser state, every --checkpoint-every iterations
   loss_curves.png, paper_tracking_<method>.png, metric_changes_<method>.png   unless --no-plots
 

@@ -9,7 +9,7 @@ import jaxlib
 import numpy as np
 import optax
 
-from tuning.after_run import after_run
+from tuning.after_run import after_run, controller_model
 from tuning.assembly import methods, objective_of
 from tuning.cli import AFTER_RUN_FAILED, output_dir
 from tuning.comparison import compare_tuners
@@ -221,6 +221,7 @@ def tune(
         "warnings": warnings,
         "after_run_failures": [],
         "controller": repr(controller),
+        "controller_model": controller_model(config, heldout),  # what the gains were tuned with
         "initial_gains": space.to_dict(params0),
         "objective": {
             "weights": objective.weights._asdict(),

@@ -17,9 +17,12 @@ from wmrjax.params.space import Positive, Real
 from wmrjax.search.scenario_space import ScenarioSpace
 
 ROBOT_LEAVES = ("robot.m_g", "robot.i_g", "robot.i_w")  # what the dynamics can tell apart
-SLIP_LEAVES = ("slip.amp", "slip.bias")  # linear in the slips: no local minima
+SLIP_LEAVES = ("slip.amp", "slip.bias")  # linear in the slips at known frequencies
 DISTURBANCE_LEAVES = ("disturbance.bias", "disturbance.amp")
-DEFAULT_LEAVES = ROBOT_LEAVES + SLIP_LEAVES + DISTURBANCE_LEAVES
+# the sinusoids' frequencies and phases: found by the global search (`search`)
+FREQUENCY_LEAVES = ("slip.freq", "slip.phase", "disturbance.freq", "disturbance.phase")
+DEFAULT_LEAVES = ROBOT_LEAVES + SLIP_LEAVES + DISTURBANCE_LEAVES  # the base's frequencies
+SEARCH_LEAVES = DEFAULT_LEAVES + FREQUENCY_LEAVES  # the default with the global search
 KNOT_LEAVES = ROBOT_LEAVES + ("slip.knots",) + DISTURBANCE_LEAVES  # for a `knotted` base
 
 
@@ -78,3 +81,19 @@ def space_of(leaves, base: Scenario) -> ScenarioSpace:
     if isinstance(leaves, ScenarioSpace):
         return leaves
     return ScenarioSpace(base, {leaf: default_domain(leaf, base) for leaf in leaves})
+
+
+def slip_model(space: ScenarioSpace, theta) -> str:
+    """What `space` fits the slips as at θ, in words: knots (how many) or sinusoids (with
+    the frequencies found, or held at the base's)."""
+    names = space.names()
+    values = space.to_params(theta)
+    if "slip.knots" in space.leaf_names:
+        return f"{values['slip.knots'].shape[0]} knots"
+    if "slip.freq" in space.leaf_names:
+        found = ", ".join(f"{float(f):.3g}" for f in values["slip.freq"])
+        return f"sinusoids, frequencies found: {found} rad/s"
+    if any(n.startswith("slip.") for n in names):
+        held = ", ".join(f"{float(f):.3g}" for f in space.template.slip.freq)
+        return f"sinusoids, frequencies held at the base's: {held} rad/s"
+    return "not fitted (the base's)"

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from wmrjax.identification.replay import replay
-from wmrjax.identification.windows import TORQUE_CURVATURE, Windows
+from wmrjax.identification.windows import DEFAULT_HOLD, TORQUE_CURVATURE, Windows
 from wmrjax.io.robot_log import RobotLog
 from wmrjax.io.simulated_log import LogNoise
 from wmrjax.model.plants import PaperPlant, Plant
@@ -40,12 +40,14 @@ def prediction_error(
     horizon: float = PREDICTION_HORIZON,
     substeps: int = 2,
     torque_curvature: float = TORQUE_CURVATURE,
+    hold: str = DEFAULT_HOLD,
 ) -> float:
-    """m, RMS position error of open-loop predictions over `horizon` s: the log cut into
-    segments of that length (those whose torque the samples resolve, as in `Windows`),
-    each replayed from its first logged state under the logged torques. ValueError
-    where the log holds no such segment."""
-    segments = Windows.of(log, horizon, LogNoise(), torque_curvature)
+    """m, RMS position error of open-loop predictions over `horizon` s at the logged
+    samples: the log cut into whole segments of that length (with `hold` "linear",
+    those whose torque the samples resolve, as in `Windows`), each replayed from its
+    first state under the logged torques, held as `hold` says. ValueError where the log holds
+    no such segment."""
+    segments = Windows.of(log, horizon, LogNoise(), torque_curvature, hold, shortest=1.0)
     return _position_error(scenario, segments, plant, substeps)
 
 
@@ -58,16 +60,17 @@ def _position_error(scenario: Scenario, segments: Windows, plant: Plant, substep
             jnp.asarray(segments.torque),
             plant=plant,
             substeps=substeps,
+            hold=segments.hold,
         )
     )
-    error = states[..., :2] - segments.measured[..., :2]
+    error = (states[..., :2] - segments.measured[..., :2])[segments.observed]
     return float(np.sqrt(np.mean(np.sum(error**2, axis=-1))))
 
 
-@functools.partial(jax.jit, static_argnames=("plant", "substeps"))
-def _predict(scenario, state0, t, torque, *, plant, substeps):
+@functools.partial(jax.jit, static_argnames=("plant", "substeps", "hold"))
+def _predict(scenario, state0, t, torque, *, plant, substeps, hold):
     """`replay` of each segment (vmapped), one program for every scenario."""
-    one = functools.partial(replay, scenario, plant, substeps=substeps)
+    one = functools.partial(replay, scenario, plant, substeps=substeps, hold=hold)
     return jax.vmap(one)(state0, t, torque)
 
 
@@ -78,12 +81,15 @@ def predictions(
     plant: Plant,
     substeps: int,
     torque_curvature: float,
+    hold: str = DEFAULT_HOLD,
 ) -> Prediction | None:
     """The `PREDICTION_HORIZON` s predictions over `log` of `base` and of `found` (the
     identified scenario), as `prediction_error` makes them; None where the log holds no
     such segment whose torques it resolves."""
     try:
-        segments = Windows.of(log, PREDICTION_HORIZON, LogNoise(), torque_curvature)
+        segments = Windows.of(
+            log, PREDICTION_HORIZON, LogNoise(), torque_curvature, hold, shortest=1.0
+        )
     except ValueError:  # the log is shorter, or no segment's torques are resolved
         return None
     return Prediction(

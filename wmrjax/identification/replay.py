@@ -4,16 +4,29 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from wmrjax.identification.windows import DEFAULT_HOLD, HOLDS
 from wmrjax.model.plants import Plant
 from wmrjax.model.scenario import Scenario
 from wmrjax.model.signals import signals_at
 from wmrjax.sim.integrators import rk4
 
 
-def replay(scenario: Scenario, plant: Plant, state0: Array, t: Array, torque: Array, substeps: int):
+def replay(
+    scenario: Scenario,
+    plant: Plant,
+    state0: Array,
+    t: Array,
+    torque: Array,
+    substeps: int,
+    hold: str = DEFAULT_HOLD,
+):
     """States (W, 5) (pose, wheel speeds) at the times t (W,) s, from state0 (5,) at t[0],
-    open loop under the torques (W, 2) N·m (linear between samples), RK4 with `substeps`
-    steps per sample interval."""
+    open loop under the torques (W, 2) N·m, RK4 with `substeps` steps per sample
+    interval; hold: "linear", the torque linear between samples, or "zoh", each held
+    over [t_k, t_k+1) (`HOLDS`)."""
+    if hold not in HOLDS:
+        raise ValueError(f"hold must be one of {HOLDS}, got {hold!r}")
+    slope = 1.0 if hold == "linear" else 0.0
 
     def field(node, y, _):
         time_, tau = node
@@ -25,7 +38,7 @@ def replay(scenario: Scenario, plant: Plant, state0: Array, t: Array, torque: Ar
         h = (t1 - t0) / substeps
 
         def node(fraction):
-            return t0 + fraction * (t1 - t0), tau0 + fraction * (tau1 - tau0)
+            return t0 + fraction * (t1 - t0), tau0 + slope * fraction * (tau1 - tau0)
 
         for m in range(substeps):
             nodes = tuple(node((m + f) / substeps) for f in (0.0, 0.5, 1.0))

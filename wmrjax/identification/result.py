@@ -1,6 +1,7 @@
 """What an identification found, and the identified.json it writes."""
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 
@@ -8,11 +9,28 @@ from wmrjax._infra.numerics import finite_or_none
 from wmrjax.identification.dynamics import DYNAMICS
 from wmrjax.identification.prediction import Prediction
 from wmrjax.identification.verdict import verdict
-from wmrjax.identification.windows import STATE
+from wmrjax.identification.windows import DEFAULT_HOLD, STATE
 from wmrjax.io.scenario_file import scenario_to_dict
+from wmrjax.io.simulated_log import LogNoise
 from wmrjax.model.robot import RobotParams
 from wmrjax.model.scenario import Scenario
 from wmrjax.search.scenario_space import ScenarioSpace
+
+
+class LocalSolve(NamedTuple):
+    """One of an identification's local solves, on the windows not held out.
+
+    Attributes:
+        label: where it started.
+        cost: ½‖r‖² where it stopped (r: residuals over their noise).
+        dynamics: (3,) kg·m², `DYNAMICS` of its robot.
+        frequencies: rad/s, its fitted frequencies by entry name.
+    """
+
+    label: str
+    cost: float
+    dynamics: np.ndarray
+    frequencies: dict
 
 
 @dataclasses.dataclass
@@ -32,7 +50,15 @@ class Identification:
     those times; windows (fitted), windows_left_out (`Windows`), samples, evaluations:
     counts; wall_s: s; converged: whether the solver met a tolerance (not its evaluation
     limit); at_bound: (size,) bool, entries on their box (their standard errors do not
-    hold there); solver: scipy's message. dynamics_stderr is inf where the dynamics
+    hold there); solver: scipy's message; gaps_bridged, samples_left_out: `Windows`'
+    counts (runs of dropped rows inside the fitted windows; logged samples not fitted);
+    noise: the levels the residuals were weighed by; torque_hold: the torque between
+    samples (`HOLDS`); starts: the `LocalSolve`s, best first not guaranteed (the verdict
+    compares them); held_out_rms_sigma, fitted_rms_sigma: (5,) residual RMS over noise
+    of the held-out windows (their states fitted, θ not) and of the fitted ones, before
+    the last solve on every window (None: none held out); slip_model: what the slips
+    were fitted as, and how; degrees_of_freedom: logged residuals less fitted entries.
+    dynamics_stderr is inf where the dynamics
     depend on an entry that is not identifiable, NaN where they depend on no fitted entry.
     """
 
@@ -59,6 +85,15 @@ class Identification:
     converged: bool
     at_bound: np.ndarray
     solver: str
+    gaps_bridged: int = 0
+    samples_left_out: int = 0
+    noise: LogNoise = LogNoise()
+    torque_hold: str = DEFAULT_HOLD
+    starts: tuple = ()
+    held_out_rms_sigma: np.ndarray | None = None
+    fitted_rms_sigma: np.ndarray | None = None
+    slip_model: str = ""
+    degrees_of_freedom: int = 0
 
     def leaf_stderr(self) -> dict[str, np.ndarray]:
         """Standard errors by leaf path, shaped as the leaf (natural units)."""
@@ -127,6 +162,22 @@ class Identification:
             "windows": self.windows,
             "windows_left_out": self.windows_left_out,
             "samples": self.samples,
+            "samples_left_out": self.samples_left_out,
+            "gaps_bridged": self.gaps_bridged,
+            "noise_used": dict(zip(LogNoise._fields[:3], map(float, self.noise[:3]), strict=True)),
+            "torque_hold": self.torque_hold,
+            "slip_model": self.slip_model,
+            "starts": [
+                {
+                    "label": s.label,
+                    "cost": finite_or_none(s.cost),
+                    "dynamics": dict(zip(DYNAMICS, np.asarray(s.dynamics).tolist(), strict=True)),
+                    "frequencies": s.frequencies,
+                }
+                for s in self.starts
+            ],
+            "held_out_rms_over_noise": _by_channel(self.held_out_rms_sigma),
+            "fitted_rms_over_noise": _by_channel(self.fitted_rms_sigma),
             "evaluations": self.evaluations,
             "converged": self.converged,
             "wall_time_s": self.wall_s,
@@ -134,3 +185,8 @@ class Identification:
             "verdict": verdict(self)._asdict(),
             "scenario": found,
         }
+
+
+def _by_channel(values) -> dict | None:
+    """{channel of `STATE`: value}, None for None."""
+    return None if values is None else dict(zip(STATE, np.asarray(values).tolist(), strict=True))

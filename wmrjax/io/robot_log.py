@@ -7,6 +7,13 @@ from typing import NamedTuple
 import numpy as np
 
 SLOWEST_STEP = 1.0  # s: a median step between samples this long or longer is taken for ms
+# the kinematic checks of the units, on the samples where the robot moves (a chord of the
+# path of at least `CHORD` m, or 10 position noise levels, gives its direction)
+CHORD = 0.01  # m, the shortest chord of the path whose direction counts
+SMALLEST_WHEEL = 1e-3  # m: fewer metres of path per radian of the wheels: t is not in s
+TURN_RATIO = 10.0  # the heading turning this many times the path or more: θ is not in rad
+QUIET_TURN = 0.1  # rad, RMS per piece: a path turning less than this counts as this much
+PIECE = 1.0  # s, the pieces of motion whose net turns are compared
 
 
 class RobotLog(NamedTuple):
@@ -30,7 +37,8 @@ class RobotLog(NamedTuple):
     def check(self, lines=None) -> "RobotLog":
         """The log itself; ValueError naming the first field whose shape is wrong, that
         is not finite, a t that does not increase or looks like milliseconds (a median
-        step of `SLOWEST_STEP` or more), or a θ that jumps by more than π.
+        step of `SLOWEST_STEP` or more), a θ that jumps by more than π, or units that
+        the log's own kinematics refuse (`_check_units`: t in ms, θ in degrees).
 
         lines: (N,) the file line of each sample (a CSV's, header = line 1), named in
         the errors in place of the sample's 0-based index; None: the index.
@@ -71,8 +79,10 @@ class RobotLog(NamedTuple):
             i = int(np.argmax(turns > math.pi))
             raise ValueError(
                 f"log.pose θ must be unwrapped (np.unwrap); it jumps by {turns[i]} rad "
-                f"from {at(i)} to {at(i + 1)}"
+                f"from {at(i)} to {at(i + 1)} (a θ in degrees jumps so too: convert it with "
+                "np.radians)"
             )
+        _check_units(t, np.asarray(self.pose), np.asarray(self.wheel_speed))
         return self
 
     @property
@@ -94,3 +104,63 @@ class RobotLog(NamedTuple):
             None if target is None else np.asarray(target, np.float64),
         )
         return log.check(lines)
+
+
+def _check_units(t: np.ndarray, pose: np.ndarray, wheel_speed: np.ndarray) -> None:
+    """ValueError where the path, its heading and the wheel speeds disagree as a t in
+    milliseconds or a θ in degrees makes them (geometry-free): the path's metres per
+    radian of the wheels (a wheel's radius, less with slip) below `SMALLEST_WHEEL`; the
+    heading's net turn over pieces of `PIECE` s, RMS, `TURN_RATIO` times the path's or
+    more (a θ in degrees turns 57 times faster). Only chords of the path long enough
+    to give a direction count: a turn in place, or a log that barely moves, is not
+    judged."""
+    n = len(t)
+    if n < 80:
+        return  # too short to judge
+    position = pose[:, :2]
+    third = np.diff(position, n=3, axis=0)
+    noise = float(1.4826 * np.median(np.abs(third - np.median(third, axis=0)))) / math.sqrt(20)
+    chord = max(10 * noise, CHORD)
+    lag = 1
+    while lag <= n // 4:
+        if np.median(np.linalg.norm(position[lag:] - position[:-lag], axis=1)) >= 2 * chord:
+            break
+        lag = max(lag + 1, int(1.5 * lag))
+    else:
+        return  # the robot barely moves: nothing to judge by
+    chords = position[lag:] - position[:-lag]
+    moving = np.linalg.norm(chords, axis=1) >= chord
+    if moving.sum() < 20:
+        return
+    mean_speed = wheel_speed.mean(axis=1)
+    turned = np.concatenate([[0.0], np.cumsum(np.diff(t) * (mean_speed[1:] + mean_speed[:-1]) / 2)])
+    wheel_turn = np.abs(turned[lag:] - turned[:-lag])[moving].sum()
+    metres = np.linalg.norm(chords, axis=1)[moving].sum()
+    if wheel_turn > 0 and metres / wheel_turn < SMALLEST_WHEEL:
+        raise ValueError(
+            f"log.t looks like milliseconds, or the wheel speeds are not in rad/s: the path "
+            f"moves {metres / wheel_turn * 1e3:.3g} mm per radian of the wheels (a wheel "
+            f"radius of that, less with slip); t must be in s (divide by 1000), the wheel "
+            f"speeds in rad/s"
+        )
+    piece = max(lag, int(round(PIECE / np.median(np.diff(t)))))
+    direction = np.arctan2(chords[:, 1], chords[:, 0])
+    heading = (pose[lag:, 2] + pose[:-lag, 2]) / 2  # over each chord's time
+    path_turns, heading_turns = [], []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], moving.astype(int), [0]])))
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):  # runs of moving chords
+        # a path direction is defined up to a half turn (the robot may drive backwards)
+        unwrapped = np.unwrap(2 * direction[start:stop]) / 2
+        for a in range(start, stop - piece, piece):
+            path_turns.append(unwrapped[a + piece - start] - unwrapped[a - start])
+            heading_turns.append(heading[a + piece] - heading[a])
+    if len(path_turns) < 3:
+        return
+    path = max(float(np.sqrt(np.mean(np.square(path_turns)))), QUIET_TURN)
+    turn = float(np.sqrt(np.mean(np.square(heading_turns))))
+    if turn >= TURN_RATIO * path:
+        raise ValueError(
+            f"log θ looks like degrees: its heading turns {turn / path:.3g} times as fast as "
+            f"its path ({turn:.3g} against {path:.3g} rad RMS per {PIECE:g} s while moving); "
+            f"θ must be in rad (convert with np.radians)"
+        )
