@@ -41,7 +41,12 @@ from wmrjax.identification.prediction import predictions
 from wmrjax.identification.replay import replay
 from wmrjax.identification.result import Identification, LocalSolve
 from wmrjax.identification.search import Search, equation_data, natural_frequencies
-from wmrjax.identification.windows import DEFAULT_HOLD, SPEED_FLOOR, TORQUE_CURVATURE, Windows
+from wmrjax.identification.windows import (
+    DEFAULT_HOLD,
+    TORQUE_CURVATURE,
+    Windows,
+    speed_floor,
+)
 from wmrjax.io.robot_log import RobotLog
 from wmrjax.io.simulated_log import LogNoise
 from wmrjax.model.plants import PaperPlant, Plant
@@ -373,10 +378,9 @@ def _starts(space, plant, log, data, search, count, origin, low, high, curvature
     entries doubled, so that two local solves test whether the log pins the robot."""
     points = [(origin, "the base")]
     if search:
-        speed_floor = SPEED_FLOOR * float(np.sqrt(np.mean(log.wheel_speed**2)))
         try:
             held = math.inf if data.hold == "zoh" else curvature  # a held torque is exact
-            equations = equation_data(log, data.noise, held, speed_floor)
+            equations = equation_data(log, data.noise, held, speed_floor(log))
         except ValueError as exc:  # a log too short to smooth: the base alone
             points = [(origin, f"the base ({exc})")]
         else:

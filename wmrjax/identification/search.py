@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from wmrjax.identification.windows import torque_second_difference
+from wmrjax.identification.windows import state_sigma, torque_second_difference
 from wmrjax.io.robot_log import RobotLog
 from wmrjax.io.simulated_log import LogNoise
 from wmrjax.model.plants import Plant
@@ -95,9 +95,7 @@ def equation_data(
     state = savgol_filter(measured, width, 2, axis=0, mode="interp")
     rate = savgol_filter(measured, width, 2, deriv=1, delta=step, axis=0, mode="interp")
     gain = float(np.linalg.norm(savgol_coeffs(width, 2, deriv=1, delta=step)))
-    speed_sigma = noise.wheel_speed_rel * np.maximum(np.abs(state[:, 3:]), speed_floor)
-    pose_sigma = np.broadcast_to([noise.pose_m, noise.pose_m, noise.heading_rad], (len(t), 3))
-    sigma = gain * np.concatenate([pose_sigma, speed_sigma], axis=1)
+    sigma = gain * state_sigma(noise, state, speed_floor)
     resampled = log._replace(t=t, pose=measured[:, :3], wheel_speed=measured[:, 3:], torque=torque)
     bad = torque_second_difference(resampled) > torque_curvature
     long_gaps = np.flatnonzero(np.diff(log.t) > BRIDGED * step)

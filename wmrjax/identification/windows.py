@@ -87,8 +87,8 @@ class Windows:
                 f"a window of {window} s holds {width} samples of {step:g} s, and the log "
                 f"{len(log.t)}: need at least 2 samples per window and one window"
             )
-        speed_floor = SPEED_FLOOR * float(np.sqrt(np.mean(log.wheel_speed**2)))
-        if speed_floor == 0:
+        floor = speed_floor(log)
+        if floor == 0:
             raise ValueError("the log's wheel speeds are all 0: the robot never moved")
         pose_sigma = np.array([noise.pose_m, noise.pose_m, noise.heading_rad])
         if not (np.all(pose_sigma > 0) and noise.wheel_speed_rel > 0):
@@ -116,8 +116,7 @@ class Windows:
             return x[node.left] + f * (x[node.left + 1] - x[node.left])
 
         measured = at_nodes(np.concatenate([log.pose, log.wheel_speed], axis=1))
-        speed_sigma = noise.wheel_speed_rel * np.maximum(np.abs(measured[:, 3:]), speed_floor)
-        sigma = np.concatenate([np.broadcast_to(pose_sigma, (len(node.t), 3)), speed_sigma], 1)
+        sigma = state_sigma(noise, measured, floor)
         observed = node.observed[index] & real
         sigma = np.where(observed[..., None], sigma[index], np.inf)
 
@@ -195,6 +194,19 @@ def _window_starts(ends: np.ndarray, width: int, shortest: int) -> np.ndarray:
             starts.append(rest)
         begin = end
     return np.asarray(starts, int)
+
+
+def speed_floor(log: RobotLog) -> float:
+    """rad/s, the wheel-speed noise floor: `SPEED_FLOOR` × the log's RMS wheel speed."""
+    return SPEED_FLOOR * float(np.sqrt(np.mean(log.wheel_speed**2)))
+
+
+def state_sigma(noise: LogNoise, states: np.ndarray, floor: float) -> np.ndarray:
+    """(N, 5) the noise standard deviations of pose and wheel speeds at `states` (N, 5):
+    the pose's levels, and the wheel speeds' relative level × max(|φ̇|, floor rad/s)."""
+    pose = np.broadcast_to([noise.pose_m, noise.pose_m, noise.heading_rad], (len(states), 3))
+    speed = noise.wheel_speed_rel * np.maximum(np.abs(states[:, 3:]), floor)
+    return np.concatenate([pose, speed], axis=1)
 
 
 def torque_second_difference(log: RobotLog) -> np.ndarray:
