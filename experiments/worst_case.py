@@ -43,7 +43,15 @@ from wmrjax._infra.numerics import finite_or_none, worst_index
 METHODS = ("gradient", "random", "cmaes")
 RANDOM_CHUNK = 256  # random search evaluates at most this many points per call
 # what --quick changes: the defaults of these flags (a flag given on the command line wins)
-QUICK = {"seeds": 2, "budget": 64, "t_final": 4.0, "dt": 5e-3, "settle": 3.0, "error_start": 1.0}
+QUICK = {
+    "seeds": 2,
+    "budget": 64,
+    "restarts": 2,
+    "t_final": 4.0,
+    "dt": 5e-3,
+    "settle": 3.0,
+    "error_start": 1.0,
+}
 WRITES = ("worst_case.json", "worst_theta.json", "worst_case.png")
 
 
@@ -67,7 +75,12 @@ def build_parser():
     add("--seeds", type=int, default=10, help="seeds 0 … n-1 (add --first-seed)")
     add("--first-seed", type=int, default=0, help="the first seed")
     add("--methods", default=",".join(METHODS), help="comma-separated subset of " + str(METHODS))
-    add("--restarts", type=int, default=4, help="gradient ascent: restarts, vmapped")
+    add(
+        "--restarts",
+        type=int,
+        default=4,
+        help="gradient ascent: restarts, vmapped (fewer where --budget buys no step of them all)",
+    )
     add(
         "--lr",
         type=float,
@@ -96,7 +109,8 @@ def _quick_text(values: dict = QUICK) -> str:
     """The settings of `QUICK` in words, at `values`."""
     v = values
     return (
-        f"--seeds {v['seeds']}, --budget {v['budget']}, --t-final {v['t_final']:g} s, "
+        f"--seeds {v['seeds']}, --budget {v['budget']}, --restarts {v['restarts']}, "
+        f"--t-final {v['t_final']:g} s, "
         f"--dt {v['dt'] * 1e3:g} ms, --settle {v['settle']:g} s, --error-start "
         f"{v['error_start']:g} s"
     )
@@ -201,6 +215,7 @@ def main(argv=None) -> dict:
     from wmrjax.registry import SPACES
     from wmrjax.search.worst_case import (
         Attack,
+        affordable_restarts,
         ascent_step,
         cmaes_search,
         evaluator,
@@ -226,11 +241,19 @@ def main(argv=None) -> dict:
     nominal_value = float(evaluate(space.origin()[None])[0][0])
     threshold = args.threshold * nominal_value
     line = f"{args.objective} at the nominal point: {nominal_value:.4g}; threshold {threshold:.4g}"
-    ratio = None
+    ratio, restarts = None, args.restarts
     if "gradient" in methods:
         key = jax.random.PRNGKey(0)
         ratio = gradient_cost_ratio(evaluate, step, optimizer, space, key, args.restarts)
         line += f"; a value-and-gradient costs {ratio:.2f} rollouts (measured)"
+        restarts = affordable_restarts(args.budget, args.restarts, ratio)
+        if restarts < 1:
+            parser.error(
+                f"--budget {args.budget} buys no gradient step at {ratio:.2f} rollouts per "
+                "value-and-gradient: raise --budget or leave gradient out of --methods"
+            )
+        if restarts < args.restarts:
+            line += f"; --budget {args.budget} buys steps of {restarts} of {args.restarts} restarts"
     sizes = {"random": chunk_size(args.budget, RANDOM_CHUNK), "cmaes": args.popsize}
     for n in {sizes[m] for m in methods if m in sizes}:  # compiled before any search is timed
         jax.block_until_ready(evaluate(space.sample(jax.random.PRNGKey(0), n)))
@@ -243,7 +266,7 @@ def main(argv=None) -> dict:
             for method in methods:
                 if method == "gradient":
                     result = gradient_search(
-                        step, optimizer, space, key, args.budget, args.restarts, ratio
+                        step, optimizer, space, key, args.budget, restarts, ratio
                     )
                 elif method == "random":
                     result = random_search(evaluate, space, key, args.budget, RANDOM_CHUNK)
@@ -273,6 +296,7 @@ def main(argv=None) -> dict:
         "threshold": threshold,
         "threshold_factor": args.threshold,
         "cost_ratio": ratio,
+        "gradient_restarts": restarts if ratio is not None else None,
         "quick": quick,
         "settings": {k: v for k, v in vars(args).items() if k not in ("out",)},
         "methods": summary,

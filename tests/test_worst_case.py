@@ -26,6 +26,7 @@ from wmrjax.search.scenario_space import SLIP_BOX, ScenarioSpace, knot_box, pape
 from wmrjax.search.worst_case import (
     Attack,
     SearchResult,
+    affordable_restarts,
     ascent_step,
     attack_scores,
     cmaes_search,
@@ -152,6 +153,13 @@ def test_searches_spend_their_budget_and_gradient_ascends():
     assert ascent.rollouts_to(math.inf) is None or np.any(ascent.diverged)
 
 
+def test_the_gradient_search_never_spends_more_than_its_budget():
+    assert affordable_restarts(64, 4, 24.5) == 2 and affordable_restarts(64, 4, 10.0) == 4
+    assert affordable_restarts(64, 4, 98.0) == 0
+    with pytest.raises(ValueError, match="buys no ascent step"):
+        gradient_search(None, None, paper_box(), None, budget=64, restarts=4, cost_ratio=24.5)
+
+
 def test_slip_box_is_the_issue_box():
     assert (SLIP_BOX["slip.amp"].low, SLIP_BOX["slip.amp"].high) == (-2.0, 2.0)
     assert (SLIP_BOX["slip.freq"].low, SLIP_BOX["slip.freq"].high) == (0.2, 2.0)
@@ -182,6 +190,7 @@ def test_the_quick_falsification_writes_its_outputs(tmp_path):
         assert len(summary["worst_per_seed"]) == 2
         assert summary["rollouts_per_seed"] <= 64 + 1e-9
     assert saved["cost_ratio"] > 1 and result["nominal_value"] > 0
+    assert 1 <= saved["gradient_restarts"] <= 2  # --quick's, or fewer where 64 buy no step
     assert (tmp_path / "worst_case.png").stat().st_size > 10_000
     worst = paper_box().params.load(tmp_path / "worst_theta.json")
     assert set(worst) == {"slip.amp", "slip.bias", "slip.freq", "slip.phase"}

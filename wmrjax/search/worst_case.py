@@ -170,11 +170,21 @@ def random_search(evaluate, space: ScenarioSpace, key: Array, budget: int, chunk
 def gradient_search(
     step, optimizer, space: ScenarioSpace, key: Array, budget: float, restarts: int, cost_ratio
 ):
-    """Projected Adam ascent from `restarts` uniform points, vmapped over them, until
-    `budget` rollouts are spent (a step costs restarts × cost_ratio)."""
+    """Projected Adam ascent from `restarts` uniform points, vmapped over them, for as
+    many steps as `budget` rollouts buy (a step costs restarts × cost_ratio; never more:
+    `affordable_restarts` says how many restarts a budget buys one step of).
+
+    Raises:
+        ValueError: if the budget buys no step.
+    """
+    steps = int(budget // (restarts * cost_ratio))
+    if steps < 1:
+        raise ValueError(
+            f"a budget of {budget:g} rollouts buys no ascent step of {restarts} restarts at "
+            f"{cost_ratio:.3g} rollouts each: raise the budget or lower the restarts"
+        )
     thetas = space.sample(key, restarts)
     opt_state = optimizer.init(thetas)
-    steps = max(1, int(budget // (restarts * cost_ratio)))
     started, rows = time.perf_counter(), []
     for k in range(steps):
         before = np.asarray(thetas)
@@ -188,6 +198,12 @@ def gradient_search(
         thetas=np.concatenate([r[0] for r in rows]),
         wall_s=wall,
     )
+
+
+def affordable_restarts(budget: float, restarts: int, cost_ratio: float) -> int:
+    """The most restarts, up to `restarts`, of which `budget` rollouts buy one ascent step
+    at `cost_ratio` rollouts per value-and-gradient (0: not even one)."""
+    return min(restarts, int(budget // cost_ratio))
 
 
 def cmaes_search(
