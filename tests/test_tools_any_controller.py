@@ -67,14 +67,15 @@ def test_worst_case_quick_runs_a_custom_controllers_defaults_and_states_its_sett
     argv = ["--quick", *small, "--controller", PID, "--out", str(tmp_path), *QUIET]
     result = worst_case.main(argv)
     assert result["params"] == controller.space().to_dict(controller.default_params())
-    quick = {"seeds": 1, "budget": 8, "t_final": 4.0, "dt": 5e-3, "settle": 3.0, "error_start": 1.0}
+    quick = {"seeds": 1, "budget": 8, "restarts": 2, "t_final": 4.0, "dt": 5e-3, "settle": 3.0}
+    quick["error_start"] = 1.0
     assert result["quick"] == quick  # the flags given win over --quick's defaults
     assert json.loads((tmp_path / "worst_case.json").read_text())["quick"] == quick
     captured = capsys.readouterr()
-    assert "--quick, a smoke test and not a result: --seeds 1, --budget 8, --t-final 4 s, " in (
+    assert "--quick, a smoke test and not a result: --seeds 1, --budget 8, --restarts 2, " in (
         captured.out
     )
-    assert "--dt 5 ms, --settle 3 s, --error-start 1 s" in captured.out
+    assert "--t-final 4 s, --dt 5 ms, --settle 3 s, --error-start 1 s" in captured.out
     assert "searches" not in captured.err  # --quiet: no progress display
     assert (tmp_path / "worst_case.png").stat().st_size > 10_000
 
@@ -85,9 +86,8 @@ def test_worst_case_help_states_what_quick_sets(capsys, monkeypatch):
         worst_case.main(["--help"])
     assert exit_info.value.code == 0
     text = capsys.readouterr().out
-    assert "--seeds 2, --budget 64, --t-final 4 s, --dt 5 ms, --settle 3 s, --error-start 1 s" in (
-        text
-    )
+    sets = "--seeds 2, --budget 64, --restarts 2, --t-final 4 s, --dt 5 ms, --settle 3 s, "
+    assert sets + "--error-start 1 s" in text
 
 
 @pytest.mark.parametrize("tool", [certify, worst_case, paper_figures])
