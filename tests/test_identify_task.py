@@ -17,8 +17,14 @@ from wmrjax import Gains, Robust, figure_eight, paper_scenario, simulate, stack_
 from wmrjax.control.gains import gain_space
 from wmrjax.identification.leaves import guess_scenario
 from wmrjax.identification.spread import load_identified
-from wmrjax.identification.task import TARGET_TOLERANCE, fit_axis, fit_target, logged_task
-from wmrjax.io.csv_log import write_csv
+from wmrjax.identification.task import (
+    TARGET_TOLERANCE,
+    TARGET_VELOCITY_TOLERANCE,
+    fit_axis,
+    fit_target,
+    logged_task,
+)
+from wmrjax.io.csv_log import read_csv, write_csv
 from wmrjax.io.export import load_exported
 from wmrjax.io.robot_log import RobotLog
 from wmrjax.io.scenario_file import scenario_to_dict
@@ -44,6 +50,10 @@ def log():
 
 def _positions(target, t):
     return np.asarray(jax.vmap(lambda s: target_at(target, s)[0])(jnp.asarray(t)))
+
+
+def _velocities(target, t):
+    return np.asarray(jax.vmap(lambda s: target_at(target, s)[1])(jnp.asarray(t)))
 
 
 def _synthetic(t, target) -> RobotLog:
@@ -74,6 +84,58 @@ def test_the_target_fit_is_global_in_frequency():
     assert fit.freq == pytest.approx(2.7, abs=1e-3) and fit.amp == pytest.approx(0.7, abs=2e-3)
     assert fit.phase == pytest.approx(1.1, abs=5e-3) and fit.vel == pytest.approx(0.2, abs=2e-3)
     assert fit.rms == pytest.approx(1e-3, rel=0.15)  # the noise: nothing left to explain
+
+
+def test_a_logged_target_velocity_is_fitted_with_the_positions(log, tmp_path):
+    t = log.t - log.t[0]
+    truth = _truth().target
+    rng = np.random.default_rng(4)
+    noisy = log.target + 0.005 * rng.standard_normal(log.target.shape)  # 5 mm
+    with_velocity = log._replace(target=noisy, target_velocity=_velocities(truth, t))
+    write_csv(with_velocity, tmp_path / "log.csv")
+    read = read_csv(tmp_path / "log.csv")
+    np.testing.assert_array_equal(read.target_velocity, with_velocity.target_velocity)
+    scenario, report = logged_task(guess_scenario(), read)
+    assert report.target_velocity_rms < 1e-3 and report.warnings == ()
+    assert report.to_dict()["target_velocity_fit_rms_m_s"] == report.target_velocity_rms
+    assert any("logged velocity is fitted too" in note for note in report.notes)
+    alone = fit_target(read._replace(target_velocity=None))  # the positions alone
+    assert alone.velocity_rms is None
+    for name in ("freq", "amp"):  # 0.3 of a cycle along x: the velocity pins it
+        error = np.abs(getattr(scenario.target, name) / getattr(truth, name) - 1)
+        error_alone = np.abs(getattr(alone.target, name) / getattr(truth, name) - 1)
+        assert np.all(error < 0.02) and np.all(error < error_alone / 2), (name, error, error_alone)
+
+
+def test_a_target_velocity_that_is_not_the_positions_derivative_warns(log):
+    doubled = 2.0 * _velocities(_truth().target, log.t - log.t[0])  # e.g. logged in m/2s
+    _, report = logged_task(guess_scenario(), log._replace(target_velocity=doubled))
+    assert report.target_velocity_rms > TARGET_VELOCITY_TOLERANCE
+    said = f"the fit's velocity RMS is {report.target_velocity_rms:.3g} m/s"
+    assert any(said in warning for warning in report.warnings), report.warnings
+
+
+def test_a_target_velocity_needs_its_target_and_both_columns(log, tmp_path):
+    with pytest.raises(ValueError, match="target_velocity needs log.target"):
+        log._replace(target=None, target_velocity=np.zeros_like(log.target)).check()
+    path = tmp_path / "log.csv"
+    write_csv(log._replace(target_velocity=np.zeros_like(log.target)), path)
+    header, *rows = path.read_text().splitlines()
+    columns = header.split(",")
+    for dropped, message in (
+        ("target_vy", "target.s velocity needs both"),
+        ("target_x", "a target"),
+    ):
+        keep = [i for i, name in enumerate(columns) if name != dropped]
+        lines = [",".join(line.split(",")[i] for i in keep) for line in [header, *rows]]
+        path.write_text("\n".join(lines) + "\n")
+        with pytest.raises(ValueError, match=message):
+            read_csv(path)
+    keep = [i for i, name in enumerate(columns) if not name.startswith("target_") or "v" in name]
+    lines = [",".join(line.split(",")[i] for i in keep) for line in [header, *rows]]
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ValueError, match="need the target's target_x, target_y"):
+        read_csv(path)
 
 
 def test_a_line_is_a_line():

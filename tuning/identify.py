@@ -13,8 +13,9 @@ solver, the Jacobian by JAX). Writes identified.json (the true robot as "robot" 
 2 s open-loop prediction errors, the verdict) and identification.png (logged against
 replayed pose and wheel speeds) to --out.
 
-The identified scenario's task is the log's: its target (target_x, target_y) fitted as
-the scenario's target form, a WARNING where that form cannot hold it, and the robot's
+The identified scenario's task is the log's: its target (target_x, target_y, and its
+velocity target_vx, target_vy where logged) fitted as the scenario's target form, a
+WARNING where that form cannot hold it, and the robot's
 first logged pose; a log without a target keeps the base's task, and says so. Its
 controller model (scenario.estimate) is the identified robot, or the base's with
 --keep-base-estimate; identified.json's "task" says which.

@@ -1,5 +1,6 @@
-"""The logged task: the target a log holds fitted as the scenario's `Target`, the initial
-pose from the log, and the controller's model set to the identified robot.
+"""The logged task: the target a log holds (and its velocity, where logged) fitted as the
+scenario's `Target`, the initial pose from the log, and the controller's model set to the
+identified robot.
 
 The tuner tunes for an identified scenario's task (its target and initial pose) with its
 controller model (`estimate`); `logged_task` makes them those of the log and of the fit.
@@ -17,6 +18,8 @@ from wmrjax.model.robot import RobotParams
 from wmrjax.model.scenario import Scenario, Target, float_array
 
 TARGET_TOLERANCE = 0.01  # m: a target fit with a larger RMS is not of the scenario's form
+TARGET_VELOCITY_TOLERANCE = 0.02  # m/s: nor one whose velocity's RMS is larger
+VELOCITY_HORIZON = 1.0  # s: a logged velocity's residual of 1 m/s weighs as one of this many m
 TARGET_FREQ_MAX = 10.0  # rad/s, the fastest target sinusoid searched (as the frequency boxes)
 SINUSOID_GAIN = 0.01  # a sinusoid must lower the line's RMS by this share (and 1 nm) to be kept
 GRID_OVERSAMPLING = 8  # grid points per 2π/T of frequency, T the log's duration
@@ -29,7 +32,8 @@ class AxisFit(NamedTuple):
 
     Attributes:
         p0: m; vel: m/s; amp: m, ≥ 0; freq: rad/s, ≥ 0 (0: a line); phase: rad.
-        rms: m, of the fit's residuals.
+        rms: m, of the fit's position residuals.
+        velocity_rms: m/s, of its velocity residuals; None where no velocity was fitted.
     """
 
     p0: float
@@ -38,6 +42,7 @@ class AxisFit(NamedTuple):
     freq: float
     phase: float
     rms: float
+    velocity_rms: float | None = None
 
 
 class TargetFit(NamedTuple):
@@ -48,12 +53,15 @@ class TargetFit(NamedTuple):
         rms: m, of the position residuals (both axes) over the log.
         extent: m, the larger side of the logged target's bounding box.
         duration: s, the log's.
+        velocity_rms: m/s, of the velocity residuals (both axes); None where the log
+            holds no target velocity.
     """
 
     target: Target
     rms: float
     extent: float
     duration: float
+    velocity_rms: float | None = None
 
 
 class TaskReport(NamedTuple):
@@ -67,6 +75,8 @@ class TaskReport(NamedTuple):
             rim speeds above `REST_SPEED`), where the simulator starts at rest.
         estimate: "identified" (the identified robot) or "base" (the base's model).
         warnings: sentences for a WARNING each; notes: what the report says besides.
+        target_velocity_rms: m/s, the fit's RMS against the logged target velocity;
+            None where none was logged.
     """
 
     target: str
@@ -76,6 +86,7 @@ class TaskReport(NamedTuple):
     estimate: str
     warnings: tuple[str, ...]
     notes: tuple[str, ...]
+    target_velocity_rms: float | None = None
 
     def to_dict(self) -> dict:
         """identified.json's "task" section."""
@@ -83,6 +94,8 @@ class TaskReport(NamedTuple):
             "target": self.target,
             "target_fit_rms_m": self.target_rms,
             "target_tolerance_m": TARGET_TOLERANCE,
+            "target_velocity_fit_rms_m_s": self.target_velocity_rms,
+            "target_velocity_tolerance_m_s": TARGET_VELOCITY_TOLERANCE,
             "pose0": list(self.pose0),
             "pose0_source": self.target,  # pose0 goes with the target: the log's or the base's
             "moving_at_start": self.moving_at_start,
@@ -92,39 +105,48 @@ class TaskReport(NamedTuple):
         }
 
 
-def fit_axis(t: np.ndarray, p: np.ndarray) -> AxisFit:
+def fit_axis(t: np.ndarray, p: np.ndarray, v: np.ndarray | None = None) -> AxisFit:
     """The least-squares p0 + vel·t + amp·sin(freq·t + phase) of samples p (m) at t (s, from
-    0), global in freq: amp·sin(ωt + φ) = a·sin ωt + b·cos ωt is linear at a fixed ω, so
-    the residual is scanned over a grid of ω (`GRID_OVERSAMPLING` points per 2π/T, from
-    `LOWEST_CYCLES` cycles over the log to `TARGET_FREQ_MAX` or the samples' Nyquist
-    frequency, on samples thinned to 4 per period of the fastest), the three deepest grid
-    minima refined by Brent's method on every sample, and the best kept; a line (freq 0)
-    where no sinusoid lowers its RMS by `SINUSOID_GAIN` (noise fitted is not a sinusoid)."""
+    0), and of its derivative to the velocities v (m/s) where given (each residual ×
+    `VELOCITY_HORIZON`), global in freq: amp·sin(ωt + φ) = a·sin ωt + b·cos ωt is linear
+    at a fixed ω, so the residual is scanned over a grid of ω (`GRID_OVERSAMPLING` points
+    per 2π/T, from `LOWEST_CYCLES` cycles over the log to `TARGET_FREQ_MAX` or the samples'
+    Nyquist frequency, on samples thinned to 4 per period of the fastest), the three
+    deepest grid minima refined by Brent's method on every sample, and the best kept; a
+    line (freq 0) where no sinusoid lowers its RMS by `SINUSOID_GAIN` (noise fitted is not
+    a sinusoid)."""
     duration = float(t[-1] - t[0])
     step = float(np.median(np.diff(t)))
     top = min(TARGET_FREQ_MAX, math.pi / step)
     low = 2 * math.pi * LOWEST_CYCLES / duration
     grid = np.arange(low, top, 2 * math.pi / (GRID_OVERSAMPLING * duration))
     stride = max(1, int(math.pi / (4 * top * step)))
-    coarse = np.array([_residual(t[::stride], p[::stride], w)[0] for w in grid])
-    line_rms, line = _residual(t, p, 0.0)
+    thinned = None if v is None else v[::stride]
+    coarse = np.array([_residual(t[::stride], p[::stride], w, thinned)[0] for w in grid])
+    line_rms, line = _residual(t, p, 0.0, v)
     best = (line_rms * (1 - SINUSOID_GAIN) - 1e-9, 0.0, line)  # a sinusoid must beat this
     minima = [i for i in range(len(grid)) if _is_minimum(coarse, i)]
     for i in sorted(minima, key=lambda i: coarse[i])[:3]:
         lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
         found = minimize_scalar(
-            lambda w: _residual(t, p, w)[0],
+            lambda w: _residual(t, p, w, v)[0],
             bounds=(lo, hi),
             method="bounded",
             options={"xatol": 1e-12 * max(hi, 1.0)},
         )
-        rms, coef = _residual(t, p, float(found.x))
+        rms, coef = _residual(t, p, float(found.x), v)
         if rms < best[0]:
             best = (rms, float(found.x), coef)
-    rms, freq, (p0, vel, a, b) = best
+    _, freq, (p0, vel, a, b) = best
+    position = p0 + vel * t + a * np.sin(freq * t) + b * np.cos(freq * t)
+    rms = float(np.sqrt(np.mean((position - p) ** 2)))
+    velocity_rms = None
+    if v is not None:
+        velocity = vel + freq * (a * np.cos(freq * t) - b * np.sin(freq * t))
+        velocity_rms = float(np.sqrt(np.mean((velocity - v) ** 2)))
     if freq == 0.0:
-        return AxisFit(p0, vel, 0.0, 0.0, 0.0, line_rms)
-    return AxisFit(p0, vel, math.hypot(a, b), freq, math.atan2(b, a), rms)
+        return AxisFit(p0, vel, 0.0, 0.0, 0.0, rms, velocity_rms)
+    return AxisFit(p0, vel, math.hypot(a, b), freq, math.atan2(b, a), rms, velocity_rms)
 
 
 def _is_minimum(values: np.ndarray, i: int) -> bool:
@@ -133,29 +155,46 @@ def _is_minimum(values: np.ndarray, i: int) -> bool:
     return values[i] <= left and values[i] <= right
 
 
-def _residual(t: np.ndarray, p: np.ndarray, freq: float) -> tuple[float, np.ndarray]:
-    """(RMS m, coefficients (p0, vel, a, b)) of the linear least squares at freq (0: a line)."""
+def _residual(
+    t: np.ndarray, p: np.ndarray, freq: float, v: np.ndarray | None = None
+) -> tuple[float, np.ndarray]:
+    """(RMS m, coefficients (p0, vel, a, b)) of the linear least squares at freq (0: a
+    line), on the positions p and, where given, the velocities v × `VELOCITY_HORIZON`."""
     columns = [np.ones_like(t), t]
     if freq > 0:
         columns += [np.sin(freq * t), np.cos(freq * t)]
-    design = np.stack(columns, axis=1)
-    coef, *_ = np.linalg.lstsq(design, p, rcond=None)
-    rms = float(np.sqrt(np.mean((design @ coef - p) ** 2)))
+    design, observed = np.stack(columns, axis=1), p
+    if v is not None:
+        rates = [np.zeros_like(t), np.ones_like(t)]
+        if freq > 0:
+            rates += [freq * np.cos(freq * t), -freq * np.sin(freq * t)]
+        design = np.concatenate([design, VELOCITY_HORIZON * np.stack(rates, axis=1)])
+        observed = np.concatenate([p, VELOCITY_HORIZON * v])
+    coef, *_ = np.linalg.lstsq(design, observed, rcond=None)
+    rms = float(np.sqrt(np.mean((design @ coef - observed) ** 2)))
     return rms, np.concatenate([coef, np.zeros(4 - len(coef))])
 
 
 def fit_target(log: RobotLog) -> TargetFit:
-    """The scenario's `Target` fitted to `log.target` (`fit_axis` per axis), t from the
-    log's first sample; ValueError for a log without a target."""
+    """The scenario's `Target` fitted to `log.target`, and to `log.target_velocity` where
+    logged (`fit_axis` per axis), t from the log's first sample; ValueError for a log
+    without a target."""
     if log.target is None:
         raise ValueError("the log holds no target (target_x, target_y): nothing to fit")
     t = np.asarray(log.t, np.float64) - float(log.t[0])
     points = np.asarray(log.target, np.float64)
-    axes = [fit_axis(t, points[:, i]) for i in range(2)]
+    rates = log.target_velocity
+    axes = [
+        fit_axis(t, points[:, i], None if rates is None else np.asarray(rates)[:, i])
+        for i in range(2)
+    ]
     target = Target(*(float_array([getattr(a, f) for a in axes]) for f in Target._fields))
     rms = math.sqrt(sum(a.rms**2 for a in axes) / 2)
+    velocity_rms = None
+    if rates is not None:
+        velocity_rms = math.sqrt(sum(a.velocity_rms**2 for a in axes) / 2)
     extent = float(np.ptp(points, axis=0).max())
-    return TargetFit(target, rms, extent, float(t[-1]))
+    return TargetFit(target, rms, extent, float(t[-1]), velocity_rms)
 
 
 def logged_task(
@@ -164,13 +203,14 @@ def logged_task(
     """(the scenario with the log's task and the identified model, its `TaskReport`).
 
     scenario: an identified one (`Identification.scenario`). With a logged target: the
-    target is `fit_target`'s, a WARNING where its RMS is above `TARGET_TOLERANCE`, and
+    target is `fit_target`'s (on its velocity too, where logged), a WARNING where its RMS
+    is above `TARGET_TOLERANCE` (or its velocity's above `TARGET_VELOCITY_TOLERANCE`), and
     pose0 is the log's first sample (the simulator starts the robot at rest there: a
     robot moving at that sample is named in a WARNING). Without: the base's target and
     pose0 are kept, and the report says so. The controller's model (`estimate`) is the
     identified robot, geometry and torque limit included; keep_estimate: the base's.
     """
-    warnings, notes = [], []
+    warnings, notes, velocity_rms = [], [], None
     if log.target is None:
         source, rms, moving = "base", None, False
         notes.append("the task is the base's: the log holds no target")
@@ -183,6 +223,18 @@ def logged_task(
             f"axis over its {found.duration:.3g} s: RMS {found.rms:.3g} m; past the log's "
             "end it is that form's"
         )
+        velocity_rms = found.velocity_rms
+        if velocity_rms is not None:
+            notes.append(
+                f"the target's logged velocity is fitted too (its residual × "
+                f"{VELOCITY_HORIZON:g} s weighs as metres): RMS {velocity_rms:.3g} m/s"
+            )
+        if velocity_rms is not None and velocity_rms > TARGET_VELOCITY_TOLERANCE:
+            warnings.append(
+                f"the logged target velocity is not the derivative of a target of the "
+                f"scenario's form (or it is noisier than {TARGET_VELOCITY_TOLERANCE:g} m/s): "
+                f"the fit's velocity RMS is {velocity_rms:.3g} m/s"
+            )
         if found.rms > TARGET_TOLERANCE:
             warnings.append(
                 f"the logged target is not of the scenario's form p0 + vel·t + "
@@ -206,7 +258,9 @@ def logged_task(
         scenario = scenario._replace(estimate=RobotParams(*scenario.robot))
         notes.append("the controller's model is the identified robot")
     pose0 = tuple(float(x) for x in np.asarray(scenario.pose0))
-    report = TaskReport(source, rms, pose0, moving, estimate, tuple(warnings), tuple(notes))
+    report = TaskReport(
+        source, rms, pose0, moving, estimate, tuple(warnings), tuple(notes), velocity_rms
+    )
     return scenario, report
 
 

@@ -1,5 +1,6 @@
 """Robot logs as CSV files: one row per sample under the header `CSV_COLUMNS` (plus
-`TARGET_COLUMNS` when the target is logged)."""
+`TARGET_COLUMNS` when the target is logged, and `TARGET_VELOCITY_COLUMNS` when its velocity
+is too)."""
 
 import csv
 
@@ -10,12 +11,14 @@ from wmrjax.io.robot_log import RobotLog
 # the CSV header: t s, x m, y m, theta rad, wheel speeds rad/s, torques N·m (right, left)
 CSV_COLUMNS = ("t", "x", "y", "theta", "wheel_speed_r", "wheel_speed_l", "torque_r", "torque_l")
 TARGET_COLUMNS = ("target_x", "target_y")  # m, optional
+TARGET_VELOCITY_COLUMNS = ("target_vx", "target_vy")  # m/s, optional, with the target
 
 
 def read_csv(path) -> RobotLog:
     """The `RobotLog` in a CSV file: a header naming `CSV_COLUMNS` (units: s, m, m, rad,
-    rad/s, rad/s, N·m, N·m) and, if the target was logged, `TARGET_COLUMNS` (m), in
-    any order, then one row per sample. Other columns are ignored; θ is unwrapped.
+    rad/s, rad/s, N·m, N·m) and, if the target was logged, `TARGET_COLUMNS` (m) and,
+    if its velocity was too, `TARGET_VELOCITY_COLUMNS` (m/s), in any order, then one
+    row per sample. Other columns are ignored; θ is unwrapped.
     Blank lines are skipped; every error names the file's line (the header's is 1)."""
     with open(path, newline="") as file:
         reader = csv.reader(file)
@@ -28,10 +31,23 @@ def read_csv(path) -> RobotLog:
             f"{path}: missing column(s) {', '.join(missing)}; the header needs "
             f"{','.join(CSV_COLUMNS)} (and {','.join(TARGET_COLUMNS)} for a target)"
         )
-    with_target = [name in header for name in TARGET_COLUMNS]
-    if any(with_target) and not all(with_target):
-        raise ValueError(f"{path}: a target needs both columns {', '.join(TARGET_COLUMNS)}")
-    names = CSV_COLUMNS + TARGET_COLUMNS if all(with_target) else CSV_COLUMNS
+    optional = []
+    for group, what in (
+        (TARGET_COLUMNS, "a target"),
+        (TARGET_VELOCITY_COLUMNS, "the target's velocity"),
+    ):
+        present = [name in header for name in group]
+        if any(present) and not all(present):
+            raise ValueError(f"{path}: {what} needs both columns {', '.join(group)}")
+        optional.append(all(present))
+    with_target, with_velocity = optional
+    if with_velocity and not with_target:
+        raise ValueError(
+            f"{path}: columns {', '.join(TARGET_VELOCITY_COLUMNS)} need the target's "
+            f"{', '.join(TARGET_COLUMNS)}"
+        )
+    names = CSV_COLUMNS + (TARGET_COLUMNS if with_target else ())
+    names += TARGET_VELOCITY_COLUMNS if with_velocity else ()
     repeated = [name for name in names if header.count(name) > 1]
     if repeated:
         raise ValueError(f"{path}: column(s) {', '.join(repeated)} appear more than once")
@@ -44,7 +60,8 @@ def read_csv(path) -> RobotLog:
         return np.stack([columns[a], columns[b]], axis=1)
 
     pose = np.stack([columns["x"], columns["y"], columns["theta"]], axis=1)
-    target = pair(*TARGET_COLUMNS) if all(with_target) else None
+    target = pair(*TARGET_COLUMNS) if with_target else None
+    velocity = pair(*TARGET_VELOCITY_COLUMNS) if with_velocity else None
     lines = [line for line, _ in data]
     try:
         return RobotLog.of(
@@ -54,6 +71,7 @@ def read_csv(path) -> RobotLog:
             pair("torque_r", "torque_l"),
             target,
             lines,
+            velocity,
         )
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
@@ -80,6 +98,9 @@ def write_csv(log: RobotLog, path) -> None:
     if log.target is not None:
         parts.append(log.target)
         header += TARGET_COLUMNS
+    if log.target_velocity is not None:
+        parts.append(log.target_velocity)
+        header += TARGET_VELOCITY_COLUMNS
     table = np.concatenate([np.asarray(part, np.float64) for part in parts], axis=1)
     with open(path, "w", newline="") as file:
         writer = csv.writer(file)

@@ -1,5 +1,6 @@
 """A logged run of a robot: times, the pose of the axle midpoint M, the wheel speeds and the
-applied torques, and the target if it was logged; and the checks a log must pass."""
+applied torques, and the target (and its velocity) if they were logged; and the checks a log
+must pass."""
 
 import math
 from typing import NamedTuple
@@ -26,6 +27,8 @@ class RobotLog(NamedTuple):
         wheel_speed: (N, 2) rad/s, (φ̇_R, φ̇_L).
         torque: (N, 2) N·m, (τ_R, τ_L), the applied torques.
         target: (N, 2) m, the target point, or None if it was not logged.
+        target_velocity: (N, 2) m/s, the target point's velocity, or None if it was not
+            logged (a logged velocity needs the logged target).
     """
 
     t: np.ndarray
@@ -33,6 +36,7 @@ class RobotLog(NamedTuple):
     wheel_speed: np.ndarray
     torque: np.ndarray
     target: np.ndarray | None = None
+    target_velocity: np.ndarray | None = None
 
     def check(self, lines=None) -> "RobotLog":
         """The log itself; ValueError naming the first field whose shape is wrong, that
@@ -54,6 +58,10 @@ class RobotLog(NamedTuple):
         shapes = {"t": (n,), "pose": (n, 3), "wheel_speed": (n, 2), "torque": (n, 2)}
         if self.target is not None:
             shapes["target"] = (n, 2)
+        if self.target_velocity is not None:
+            if self.target is None:
+                raise ValueError("log.target_velocity needs log.target: a velocity of what?")
+            shapes["target_velocity"] = (n, 2)
         for name, shape in shapes.items():
             value = np.asarray(getattr(self, name))
             if value.shape != shape:
@@ -91,7 +99,9 @@ class RobotLog(NamedTuple):
         return float(np.median(np.diff(self.t)))
 
     @classmethod
-    def of(cls, t, pose, wheel_speed, torque, target=None, lines=None) -> "RobotLog":
+    def of(
+        cls, t, pose, wheel_speed, torque, target=None, lines=None, target_velocity=None
+    ) -> "RobotLog":
         """The checked `RobotLog` of these fields as float64 arrays, θ unwrapped (np.unwrap);
         lines: as in `check`, named in its errors."""
         pose = np.array(pose, np.float64)
@@ -102,6 +112,7 @@ class RobotLog(NamedTuple):
             np.asarray(wheel_speed, np.float64),
             np.asarray(torque, np.float64),
             None if target is None else np.asarray(target, np.float64),
+            None if target_velocity is None else np.asarray(target_velocity, np.float64),
         )
         return log.check(lines)
 
