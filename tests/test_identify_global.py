@@ -56,6 +56,22 @@ def test_the_search_finds_slip_frequencies_that_are_not_the_papers():
     np.testing.assert_allclose([found["slip.freq1"], found["slip.freq2"]], SLIP_FREQ[:2], atol=0.05)
 
 
+def test_the_search_takes_out_a_sinusoid_that_the_log_does_not_hold():
+    truth = paper_scenario()  # η̇ constant (its slip frequency 0), γ̇_R, γ̇_L at 1 and 0.5 rad/s
+    log = _log(truth._replace(disturbance=guess_scenario().disturbance), 8.0)
+    base = figure_eight(guess_scenario())._replace(robot=truth.robot)
+    space = space_of(("slip.amp", "slip.bias", "slip.freq", "slip.phase"), base)
+    speed_floor = 0.1 * float(np.sqrt(np.mean(log.wheel_speed**2)))
+    data = equation_data(log, LogNoise(), 1.0, speed_floor)
+    best = Search(space, PaperPlant()).starts(data, 1)[0]
+    assert best.label.endswith("without slip.amp3"), best.label
+    amp = dict(zip(space.names(), np.asarray(best.theta), strict=True))
+    assert amp["slip.amp3"] < 1e-12  # zero (the polar form's guard): its freq and phase held
+    np.testing.assert_allclose([amp["slip.amp1"], amp["slip.amp2"]], [2.0, 1.5], rtol=0.05)
+    found = natural_frequencies(space, best.theta)
+    np.testing.assert_allclose([found["slip.freq1"], found["slip.freq2"]], [1.0, 0.5], atol=0.05)
+
+
 @pytest.mark.slow
 def test_a_log_at_other_frequencies_is_never_a_wrong_robot_that_passes():
     # the search does not yet find this log's robot (docs/identification.md): what must

@@ -7,10 +7,15 @@ the logged torques: no integration, a plant call per sample, so a whole grid of
 frequencies is scored in one vmapped program. Each sinusoid channel (γ̇_R, γ̇_L, η̇, τ_d1,
 τ_d2) in turn is set to every frequency of `FREQUENCY_GRID` (from two phases, 0 and π/2)
 while every other entry moves by `INNER_STEPS` Levenberg–Marquardt steps; the best
-frequency stays, and the scan runs over the channels `PASSES` times. A last
-Levenberg–Marquardt run frees the frequencies too, from each of `MASS_STARTS` (the robot's
-entries scaled). The local solves (`wmrjax.identification.identify`) start from what
-this finds; the equation error itself is biased by the smoothing and is never the fit.
+frequency stays, and the scan runs over the channels `PASSES` times. A channel whose
+sinusoid does not explain the log is then taken out: zeroed (the other entries solved
+again), the equation error must rise by `SIGNIFICANCE` residual variances or more (an
+F-test of the nested fit: χ² with 3 degrees of freedom, amplitude, phase and frequency,
+at 0.999), so that a constant channel is not given a sinusoid that fits noise. A last
+Levenberg–Marquardt run frees the frequencies too (not those taken out), from each of
+`MASS_STARTS` (the robot's entries scaled). The local solves
+(`wmrjax.identification.identify`) start from what this finds; the equation error itself
+is biased by the smoothing and is never the fit.
 """
 
 import math
@@ -41,6 +46,7 @@ CHANNELS = (("slip", 3), ("disturbance", 2))  # sinusoids: leaf prefix, channels
 DECIMATION = 0.2  # s between the samples kept: the smoothed ones are correlated closer
 MIN_SAMPLES = 100  # the decimation keeps at least about these many, where the log holds them
 BRIDGED = 3.5  # median steps: a longer interval (3 or more rows dropped) is not interpolated
+SIGNIFICANCE = 16.27  # residual variances a sinusoid must explain: χ²₃'s 0.999 quantile
 
 
 class Start(NamedTuple):
@@ -49,7 +55,7 @@ class Start(NamedTuple):
     Attributes:
         theta: (size,) search coordinates of the space.
         cost: ½‖r‖² of the equation error there.
-        label: how it was found ("mass start 2x", ...).
+        label: how it was found ("robot 2x", ...), and the channels taken out.
     """
 
     theta: np.ndarray
@@ -185,7 +191,7 @@ class Search:
             th, _, c = jax.lax.fori_loop(0, steps, step, start)
             return th, c
 
-        batch = jax.vmap(solve, in_axes=(0, None, None, None, None, None, None, None))
+        batch = jax.vmap(solve, in_axes=(0, 0, None, None, None, None, None, None))
         self.solve_batch = jax.jit(batch)  # one program: every batch is BATCH points
 
     def starts(self, data: EquationData, count: int) -> list[Start]:
@@ -210,17 +216,49 @@ class Search:
                 candidates[:, freq] = FREQUENCY_GRID
                 thetas, costs = self._run(candidates, fixed_freq, INNER_STEPS, arrays)
                 theta = thetas[int(np.nanargmin(costs))]
+        theta, free, absent = self._without_silent_channels(theta, fixed_freq, arrays)
         scaled = np.repeat(theta[None], BATCH, axis=0)
         scaled[: len(MASS_STARTS), robot] += np.log(MASS_STARTS)[:, None]
-        thetas, costs = self._run(scaled, np.ones(size), FINAL_STEPS, arrays)
+        thetas, costs = self._run(scaled, free, FINAL_STEPS, arrays)
         thetas, costs = thetas[: len(MASS_STARTS)], costs[: len(MASS_STARTS)]
         low, high = self.space.box()
+        without = f", without {', '.join(absent)}" if absent else ""
         found = [
-            Start(np.clip(np.asarray(self._polar(t)), low, high), float(c), f"robot {f:g}x")
+            Start(
+                np.clip(np.asarray(self._polar(t)), low, high), float(c), f"robot {f:g}x{without}"
+            )
             for t, c, f in zip(thetas, costs, MASS_STARTS, strict=True)
         ]
         found.sort(key=lambda s: s.cost if np.isfinite(s.cost) else math.inf)
         return _distinct(found, self.space)[:count]
+
+    def _without_silent_channels(self, theta, fixed_freq, arrays):
+        """(θ, the entries the last run frees, the amplitude names of the channels taken
+        out): each channel's sinusoid zeroed in turn, the rest solved again with the
+        frequencies held (one batch), and taken out where the equation error rises by
+        less than `SIGNIFICANCE` residual variances."""
+        names, size = self.space.names(), self.space.size
+        channels = [(f, p, a) for f, p, a in _channel_entries(self.space) if p is not None]
+        channels = [c for c in channels if c[2] is not None]
+        if not channels:
+            return theta, np.ones(size), []
+        candidates = np.repeat(theta[None], BATCH, axis=0)
+        frees = np.repeat(fixed_freq[None], BATCH, axis=0)
+        for k, (_, phase, amp) in enumerate(channels, start=1):
+            candidates[k, [phase, amp]] = 0.0
+            frees[k, [phase, amp]] = 0.0
+        thetas, costs = self._run(candidates, frees, FINAL_STEPS, arrays)
+        rows = int(arrays[2].size)  # the residual's entries: samples × 5 channels
+        variance = 2.0 * costs[0] / max(rows - size, 1)
+        free, absent = np.ones(size), []
+        for k, (freq, phase, amp) in enumerate(channels, start=1):
+            if not 2.0 * (costs[k] - costs[0]) < SIGNIFICANCE * variance:
+                continue
+            theta = theta.copy()
+            theta[[phase, amp]] = 0.0
+            free[[freq, phase, amp]] = 0.0
+            absent.append(names[amp])
+        return theta, free, absent
 
     def _polar(self, theta):
         """θ with each channel's (a, b) back as (amp, phase): amp sin(ωt + φ) = a sin ωt +
@@ -241,7 +279,9 @@ class Search:
         return theta
 
     def _run(self, thetas, free, steps, arrays):
-        th, c = self.solve_batch(jnp.asarray(thetas), jnp.asarray(free), steps, *arrays)
+        """LM from each of the BATCH points, `free` (size,) for all or (BATCH, size) each."""
+        frees = np.broadcast_to(free, np.shape(thetas))
+        th, c = self.solve_batch(jnp.asarray(thetas), jnp.asarray(frees), steps, *arrays)
         return np.array(th), np.asarray(c)
 
 
