@@ -132,6 +132,8 @@ def _settings(args, parser):
     for name in ("budget", "seeds", "restarts", "popsize"):
         if getattr(args, name) < 1:
             parser.error(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if "cmaes" in methods and args.budget < args.popsize:
+        parser.error(f"--budget {args.budget} buys no CMA-ES generation of {args.popsize}")
     if not (args.lr > 0 and args.threshold > 0 and args.dt > 0 and args.t_final > args.dt):
         parser.error("--lr, --threshold and --dt must be > 0, and --t-final > --dt")
     if not 0 <= args.error_start < args.t_final or not 0 <= args.settle < args.t_final:
@@ -244,14 +246,19 @@ def main(argv=None) -> dict:
     ratio, restarts = None, args.restarts
     if "gradient" in methods:
         key = jax.random.PRNGKey(0)
-        ratio = gradient_cost_ratio(evaluate, step, optimizer, space, key, args.restarts)
-        line += f"; a value-and-gradient costs {ratio:.2f} rollouts (measured)"
-        restarts = affordable_restarts(args.budget, args.restarts, ratio)
-        if restarts < 1:
+        ratio = gradient_cost_ratio(evaluate, step, optimizer, space, key, restarts)
+        # fewer restarts where the budget buys no step of them all, measured (and so
+        # compiled) again at that count, until the count holds
+        while 1 <= (fewer := affordable_restarts(args.budget, restarts, ratio)) < restarts:
+            restarts = fewer
+            ratio = gradient_cost_ratio(evaluate, step, optimizer, space, key, restarts)
+        if affordable_restarts(args.budget, restarts, ratio) < 1:
             parser.error(
                 f"--budget {args.budget} buys no gradient step at {ratio:.2f} rollouts per "
                 "value-and-gradient: raise --budget or leave gradient out of --methods"
             )
+        line += f"; a value-and-gradient costs {ratio:.2f} rollouts (measured"
+        line += f" at {restarts} restarts)" if restarts < args.restarts else ")"
         if restarts < args.restarts:
             line += f"; --budget {args.budget} buys steps of {restarts} of {args.restarts} restarts"
     sizes = {"random": chunk_size(args.budget, RANDOM_CHUNK), "cmaes": args.popsize}

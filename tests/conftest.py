@@ -1,5 +1,6 @@
-"""Strict numerics for every test: float64 and no implicit rank promotion; and one on-disk
-compile cache (`wmrjax._infra.compile_cache`) for every test process of a checkout."""
+"""Strict numerics for every test: float64 and no implicit rank promotion; one on-disk
+compile cache (`wmrjax._infra.compile_cache`) for every test process of a checkout; and
+`--compile-times`, a report of the seconds JAX spent tracing, lowering and compiling."""
 
 import os
 
@@ -78,10 +79,10 @@ def pytest_runtest_logreport(report):
 
 
 def pytest_terminal_summary(terminalreporter, config):
-    if not config.getoption("--compile-times") or not _compile_rows:
+    tests = sum(_test_seconds.values())
+    if not config.getoption("--compile-times") or not _compile_rows or tests <= 0:
         return
     write = terminalreporter.write_line
-    tests = sum(_test_seconds.values())
     totals = {stage: sum(row[stage] for _, row in _compile_rows) for stage in _compiling}
     spent = sum(totals.values())
     stages = ", ".join(f"{stage} {s:.0f} s" for stage, s in totals.items())
@@ -89,5 +90,6 @@ def pytest_terminal_summary(terminalreporter, config):
         f"JAX before running, in the tests' own processes: {spent:.0f} s of the tests' "
         f"{tests:.0f} s ({spent / tests:.0%}): {stages}"
     )
-    for nodeid, row in sorted(_compile_rows, key=lambda r: -sum(r[1].values()))[:10]:
+    spending = [row for row in _compile_rows if sum(row[1].values()) > 0]
+    for nodeid, row in sorted(spending, key=lambda r: -sum(r[1].values()))[:10]:
         write(f"{sum(row.values()):8.1f} s of {_test_seconds[nodeid]:6.1f} s  {nodeid}")

@@ -141,8 +141,8 @@ def test_searches_spend_their_budget_and_gradient_ascends():
     key = jax.random.PRNGKey(3)
     randomly = random_search(evaluate, space, key, budget=8, chunk=4)
     assert randomly.values.shape == (8,) and randomly.rollouts[-1] == 8
-    cmaes = cmaes_search(evaluate, space, seed=0, budget=8, popsize=4)
-    assert cmaes.values.shape == (8,)
+    cmaes = cmaes_search(evaluate, space, seed=0, budget=10, popsize=4)
+    assert cmaes.values.shape == (8,)  # the whole generations that 10 rollouts buy
     optimizer = optax.adam(0.2)
     step = ascent_step(attack, space, optimizer)
     ascent = gradient_search(step, optimizer, space, key, budget=24, restarts=2, cost_ratio=3.0)
@@ -158,6 +158,10 @@ def test_the_gradient_search_never_spends_more_than_its_budget():
     assert affordable_restarts(64, 4, 98.0) == 0
     with pytest.raises(ValueError, match="buys no ascent step"):
         gradient_search(None, None, paper_box(), None, budget=64, restarts=4, cost_ratio=24.5)
+    with pytest.raises(ValueError, match="finite cost_ratio > 0"):
+        affordable_restarts(64, 4, float("nan"))
+    with pytest.raises(ValueError, match="buys no generation of 16"):
+        cmaes_search(None, paper_box(), seed=0, budget=15, popsize=16)
 
 
 def test_slip_box_is_the_issue_box():
@@ -170,6 +174,7 @@ def test_bad_flags_are_usage_errors(capsys):
     from experiments import worst_case
 
     bad = (["--methods", "gradient,annealing", "--quick"], ["--budget", "0"], ["--settle", "50"])
+    bad += (["--budget", "15", "--popsize", "16"],)
     for argv in bad:
         with pytest.raises(SystemExit) as exit_info:
             worst_case.main(argv)

@@ -8,10 +8,11 @@ frequencies is scored in one vmapped program. Each sinusoid channel (γ̇_R, γ�
 τ_d2) in turn is set to every frequency of `FREQUENCY_GRID` (from two phases, 0 and π/2)
 while every other entry moves by `INNER_STEPS` Levenberg–Marquardt steps; the best
 frequency stays, and the scan runs over the channels `PASSES` times. A channel whose
-sinusoid does not explain the log is then taken out: zeroed (the other entries solved
-again), the equation error must rise by `SIGNIFICANCE` residual variances or more (an
-F-test of the nested fit: χ² with 3 degrees of freedom, amplitude, phase and frequency,
-at 0.999), so that a constant channel is not given a sinusoid that fits noise. A last
+sinusoid does not explain the log is then taken out, by backward elimination: zeroed (the
+other entries solved again), ‖r‖² must rise by `SIGNIFICANCE` residual variances or more
+(the large-sample χ² test of the nested fit, 3 degrees of freedom: amplitude, phase and
+frequency; nominally at 0.999, less after the best of the grid's frequencies), so that a
+constant channel is not given a sinusoid that fits noise. A last
 Levenberg–Marquardt run frees the frequencies too (not those taken out), from each of
 `MASS_STARTS` (the robot's entries scaled). The local solves
 (`wmrjax.identification.identify`) start from what this finds; the equation error itself
@@ -46,7 +47,7 @@ CHANNELS = (("slip", 3), ("disturbance", 2))  # sinusoids: leaf prefix, channels
 DECIMATION = 0.2  # s between the samples kept: the smoothed ones are correlated closer
 MIN_SAMPLES = 100  # the decimation keeps at least about these many, where the log holds them
 BRIDGED = 3.5  # median steps: a longer interval (3 or more rows dropped) is not interpolated
-SIGNIFICANCE = 16.27  # residual variances a sinusoid must explain: χ²₃'s 0.999 quantile
+SIGNIFICANCE = 16.27  # residual variances of ‖r‖² a sinusoid must explain: χ²₃'s 0.999 quantile
 
 
 class Start(NamedTuple):
@@ -234,28 +235,32 @@ class Search:
 
     def _without_silent_channels(self, theta, fixed_freq, arrays):
         """(θ, the entries the last run frees, the amplitude names of the channels taken
-        out): each channel's sinusoid zeroed in turn, the rest solved again with the
-        frequencies held (one batch), and taken out where the equation error rises by
-        less than `SIGNIFICANCE` residual variances."""
+        out), by backward elimination: each channel still in zeroed in turn (one batch,
+        the rest solved again with the frequencies held); the least significant is taken
+        out where ‖r‖² rises by less than `SIGNIFICANCE` residual variances, and the others
+        are tested again without it. A channel without both an amplitude and a phase
+        entry is not tested."""
         names, size = self.space.names(), self.space.size
         channels = [(f, p, a) for f, p, a in _channel_entries(self.space) if p is not None]
-        channels = [c for c in channels if c[2] is not None]
-        if not channels:
-            return theta, np.ones(size), []
-        candidates = np.repeat(theta[None], BATCH, axis=0)
-        frees = np.repeat(fixed_freq[None], BATCH, axis=0)
-        for k, (_, phase, amp) in enumerate(channels, start=1):
-            candidates[k, [phase, amp]] = 0.0
-            frees[k, [phase, amp]] = 0.0
-        thetas, costs = self._run(candidates, frees, FINAL_STEPS, arrays)
+        channels = [channel for channel in channels if channel[2] is not None]
         rows = int(arrays[2].size)  # the residual's entries: samples × 5 channels
-        variance = 2.0 * costs[0] / max(rows - size, 1)
-        free, absent = np.ones(size), []
-        for k, (freq, phase, amp) in enumerate(channels, start=1):
-            if not 2.0 * (costs[k] - costs[0]) < SIGNIFICANCE * variance:
-                continue
-            theta = theta.copy()
-            theta[[phase, amp]] = 0.0
+        held, free, absent = fixed_freq.copy(), np.ones(size), []
+        while channels:
+            candidates = np.repeat(theta[None], BATCH, axis=0)
+            frees = np.repeat(held[None], BATCH, axis=0)
+            for k, (_, phase, amp) in enumerate(channels, start=1):
+                candidates[k, [phase, amp]] = 0.0
+                frees[k, [phase, amp]] = 0.0
+            thetas, costs = self._run(candidates, frees, FINAL_STEPS, arrays)
+            variance = 2.0 * costs[0] / max(rows - size, 1)
+            rises = 2.0 * (costs[1 : len(channels) + 1] - costs[0]) / variance
+            theta = thetas[0]
+            if not np.any(rises < SIGNIFICANCE):  # NaN: kept
+                break
+            k = int(np.nanargmin(rises))
+            freq, phase, amp = channels.pop(k)
+            theta = thetas[k + 1]
+            held[[phase, amp]] = 0.0
             free[[freq, phase, amp]] = 0.0
             absent.append(names[amp])
         return theta, free, absent

@@ -71,7 +71,7 @@ def read_csv(path) -> RobotLog:
             pair("torque_r", "torque_l"),
             target,
             lines,
-            velocity,
+            target_velocity=velocity,
         )
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None

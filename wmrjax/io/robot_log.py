@@ -100,7 +100,7 @@ class RobotLog(NamedTuple):
 
     @classmethod
     def of(
-        cls, t, pose, wheel_speed, torque, target=None, lines=None, target_velocity=None
+        cls, t, pose, wheel_speed, torque, target=None, lines=None, *, target_velocity=None
     ) -> "RobotLog":
         """The checked `RobotLog` of these fields as float64 arrays, θ unwrapped (np.unwrap);
         lines: as in `check`, named in its errors."""

@@ -11,6 +11,7 @@ by it). "Diverges" is no objective of its own: every search also reports when it
 first found a divergence (a value of +inf).
 """
 
+import math
 import time
 from typing import NamedTuple
 
@@ -175,13 +176,16 @@ def gradient_search(
     `affordable_restarts` says how many restarts a budget buys one step of).
 
     Raises:
-        ValueError: if the budget buys no step.
+        ValueError: if the budget buys no step (or restarts < 1, or cost_ratio is not a
+            finite positive number).
     """
+    _check_step_cost(restarts, cost_ratio)
     steps = int(budget // (restarts * cost_ratio))
     if steps < 1:
         raise ValueError(
             f"a budget of {budget:g} rollouts buys no ascent step of {restarts} restarts at "
-            f"{cost_ratio:.3g} rollouts each: raise the budget or lower the restarts"
+            f"{cost_ratio:.3g} rollouts per restart's value-and-gradient: raise the budget or "
+            "lower the restarts"
         )
     thetas = space.sample(key, restarts)
     opt_state = optimizer.init(thetas)
@@ -203,20 +207,31 @@ def gradient_search(
 def affordable_restarts(budget: float, restarts: int, cost_ratio: float) -> int:
     """The most restarts, up to `restarts`, of which `budget` rollouts buy one ascent step
     at `cost_ratio` rollouts per value-and-gradient (0: not even one)."""
+    _check_step_cost(restarts, cost_ratio)
     return min(restarts, int(budget // cost_ratio))
+
+
+def _check_step_cost(restarts: int, cost_ratio: float) -> None:
+    if restarts < 1 or not (math.isfinite(cost_ratio) and cost_ratio > 0):
+        raise ValueError(
+            f"need restarts >= 1 and a finite cost_ratio > 0, got {restarts} and {cost_ratio}"
+        )
 
 
 def cmaes_search(
     evaluate, space: ScenarioSpace, seed: int, budget: int, popsize: int = 16, sigma0=0.3
 ):
-    """CMA-ES in the box scaled to [0, 1] per entry, from a uniform start, until `budget`
-    rollouts are spent; a diverged rollout ranks as the worst (+inf)."""
+    """CMA-ES in the box scaled to [0, 1] per entry, from a uniform start, for as many
+    whole generations of `popsize` as `budget` rollouts buy; a diverged rollout ranks as
+    the worst (+inf). ValueError if the budget buys no generation."""
+    if budget < popsize:
+        raise ValueError(f"a budget of {budget} rollouts buys no generation of {popsize}")
     low, high = space.box()
     rng = np.random.default_rng(seed)
     options = {"bounds": [0.0, 1.0], "popsize": popsize, "seed": seed + 1, "verbose": -9}
     es = cma.CMAEvolutionStrategy(rng.uniform(size=space.size), sigma0, options)
     started, values, diverged, thetas = time.perf_counter(), [], [], []
-    while len(values) * popsize < budget:
+    while (len(values) + 1) * popsize <= budget:
         units = np.asarray(es.ask())
         theta = low + units * (high - low)
         value, div = (np.asarray(x) for x in evaluate(jnp.asarray(theta)))
