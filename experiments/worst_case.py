@@ -258,9 +258,11 @@ def main(argv=None) -> dict:
                 "value-and-gradient: raise --budget or leave gradient out of --methods"
             )
         line += f"; a value-and-gradient costs {ratio:.2f} rollouts (measured"
-        line += f" at {restarts} restarts)" if restarts < args.restarts else ")"
         if restarts < args.restarts:
-            line += f"; --budget {args.budget} buys steps of {restarts} of {args.restarts} restarts"
+            line += f" at {restarts} restarts); --budget {args.budget} buys steps of "
+            line += f"{restarts} of {args.restarts} restarts"
+        else:
+            line += ")"
     sizes = {"random": chunk_size(args.budget, RANDOM_CHUNK), "cmaes": args.popsize}
     for n in {sizes[m] for m in methods if m in sizes}:  # compiled before any search is timed
         jax.block_until_ready(evaluate(space.sample(jax.random.PRNGKey(0), n)))

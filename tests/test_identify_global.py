@@ -15,6 +15,7 @@ from wmrjax.identification.prediction import Prediction
 from wmrjax.identification.result import LocalSolve
 from wmrjax.identification.search import Search, equation_data, natural_frequencies
 from wmrjax.identification.verdict import verdict
+from wmrjax.identification.windows import speed_floor
 from wmrjax.io.simulated_log import LogNoise, log_from_trajectory
 
 SLIP_FREQ = (0.7, 1.3, 0.9)  # rad/s: not the paper's (1, 0.5, 0)
@@ -42,28 +43,26 @@ def _log(truth, t_final):
     return log_from_trajectory(simulate(Gains.paper(), truth, dt=1e-3, t_final=t_final), seed=0)
 
 
-def test_the_search_finds_slip_frequencies_that_are_not_the_papers():
-    truth = _unlike(8.0)
+def _slips_searched(truth):
+    """(space, the search's best start) on an 8 s log of truth's slips alone (the robot
+    known, no disturbance): a small space, a quick compile."""
     log = _log(truth._replace(disturbance=guess_scenario().disturbance), 8.0)
-    # the slips alone (the robot known, no disturbance): a small space, a quick compile
     base = figure_eight(guess_scenario())._replace(robot=truth.robot)
     space = space_of(("slip.amp", "slip.bias", "slip.freq", "slip.phase"), base)
-    speed_floor = 0.1 * float(np.sqrt(np.mean(log.wheel_speed**2)))
-    data = equation_data(log, LogNoise(), 1.0, speed_floor)
-    best = Search(space, PaperPlant()).starts(data, 1)[0]
+    data = equation_data(log, LogNoise(), 1.0, speed_floor(log))
+    return space, Search(space, PaperPlant()).starts(data, 1)[0]
+
+
+def test_the_search_finds_slip_frequencies_that_are_not_the_papers():
+    space, best = _slips_searched(_unlike(8.0))
     found = natural_frequencies(space, best.theta)
     # γ̇_R, γ̇_L to a few hundredths of a rad/s over 6 s of slip
     np.testing.assert_allclose([found["slip.freq1"], found["slip.freq2"]], SLIP_FREQ[:2], atol=0.05)
 
 
 def test_the_search_takes_out_a_sinusoid_that_the_log_does_not_hold():
-    truth = paper_scenario()  # η̇ constant (its slip frequency 0), γ̇_R, γ̇_L at 1 and 0.5 rad/s
-    log = _log(truth._replace(disturbance=guess_scenario().disturbance), 8.0)
-    base = figure_eight(guess_scenario())._replace(robot=truth.robot)
-    space = space_of(("slip.amp", "slip.bias", "slip.freq", "slip.phase"), base)
-    speed_floor = 0.1 * float(np.sqrt(np.mean(log.wheel_speed**2)))
-    data = equation_data(log, LogNoise(), 1.0, speed_floor)
-    best = Search(space, PaperPlant()).starts(data, 1)[0]
+    # η̇ constant (its slip frequency 0), γ̇_R, γ̇_L at 1 and 0.5 rad/s
+    space, best = _slips_searched(paper_scenario())
     assert best.label.endswith("without slip.amp3"), best.label
     amp = dict(zip(space.names(), np.asarray(best.theta), strict=True))
     assert amp["slip.amp3"] < 1e-12  # zero (the polar form's guard): its freq and phase held
