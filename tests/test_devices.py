@@ -14,12 +14,18 @@ jax.config.update("jax_enable_x64", True)
 import wmrjax as w
 batch = w.sample_scenarios(jax.random.PRNGKey(4), 5)  # 5: padded to a multiple of the devices
 costs = w.tracking_cost_batch(w.Gains.paper(), batch, t_final=0.5)
-grad = jax.grad(lambda g: w.tracking_cost_batch(g, batch, t_final=0.5).loss.mean())(w.Gains.paper())
+def mean_loss(g):
+    return w.tracking_cost_batch(g, batch, t_final=0.5).loss.mean()
+grad = jax.grad(mean_loss)(w.Gains.paper())
 traj = w.simulate_batch(w.Gains.paper(), batch, t_final=0.05)
+from wmrjax._infra import devices
+devices.CPU_CHUNK = 1  # each device's share in chunks of one scenario, one after the other
+grad_chunked = jax.grad(mean_loss)(w.Gains.paper())
 print(json.dumps({{
     "devices": len(jax.devices()),
     "loss": costs.loss.tolist(),
     "grad": [float(x) for leaf in grad for x in jax.numpy.ravel(leaf)],
+    "grad_chunked": [float(x) for leaf in grad_chunked for x in jax.numpy.ravel(leaf)],
     "pose": traj.pose[:, -1].tolist(),
 }}))
 """
@@ -36,6 +42,7 @@ def test_sharded_batch_equals_unsharded():
     assert one["devices"] == 1 and three["devices"] == 3
     for field in ("loss", "grad", "pose"):
         np.testing.assert_allclose(three[field], one[field], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(three["grad_chunked"], one["grad"], rtol=1e-12, atol=1e-12)
 
 
 def test_configure_cpu_refuses_after_backend_start():
@@ -46,3 +53,64 @@ def test_configure_cpu_refuses_after_backend_start():
     jax.devices()
     with pytest.raises(RuntimeError, match="before JAX creates its backends"):
         configure_cpu()
+
+
+def _chunked_and_whole(monkeypatch, make, arg):
+    """(in chunks of one entry per device, in one pass): make() builds the function anew
+    for each, so that no jit cache carries one's trace to the other."""
+    from wmrjax._infra import devices
+
+    whole_pass = make()(arg)
+    with monkeypatch.context() as patch:
+        patch.setattr(devices, "CPU_CHUNK", 1)
+        return make()(arg), whole_pass
+
+
+def test_a_batch_in_chunks_gives_what_one_pass_gives(monkeypatch):
+    import jax
+    import jax.numpy as jnp
+
+    from wmrjax._infra.devices import over_devices
+
+    batch = {"x": jnp.linspace(0.0, 1.0, 21).reshape(7, 3), "y": jnp.arange(7.0)}
+
+    def fn(b):  # each entry its own: a sum over its own row only
+        return jax.vmap(lambda e: jnp.sin(e["x"]).sum() * e["y"] + e["y"] ** 2)(b)
+
+    def loss(scale):
+        return jnp.sum(over_devices(fn, jax.tree.map(lambda v: scale * v, batch)) ** 2)
+
+    eager = _chunked_and_whole(monkeypatch, lambda: lambda b: over_devices(fn, b), batch)
+    jitted = _chunked_and_whole(monkeypatch, lambda: jax.jit(lambda b: over_devices(fn, b)), batch)
+    for chunked, whole_pass in (eager, jitted):
+        assert chunked.shape == (7,)
+        np.testing.assert_array_equal(chunked, whole_pass)
+    grads = _chunked_and_whole(monkeypatch, lambda: jax.jit(jax.grad(loss)), 1.5)
+    np.testing.assert_allclose(*grads, rtol=1e-14)
+    assert np.isfinite(grads[0]) and grads[0] != 0
+
+
+@pytest.mark.slow
+def test_rollouts_in_chunks_give_what_one_pass_gives(monkeypatch):
+    import jax
+
+    import wmrjax as w
+
+    batch = w.sample_scenarios(jax.random.PRNGKey(4), 5)  # 5: the last chunk padded
+
+    def losses(b):
+        return w.tracking_cost_batch(w.Gains.paper(), b, t_final=0.3).loss
+
+    def loss_and_grad(gains):
+        def mean_loss(g):
+            return w.tracking_cost_batch(g, batch, t_final=0.3).loss.mean()
+
+        return jax.value_and_grad(mean_loss)(gains)
+
+    np.testing.assert_array_equal(*_chunked_and_whole(monkeypatch, lambda: losses, batch))
+    (chunked_loss, chunked_grad), (loss, grad) = _chunked_and_whole(
+        monkeypatch, lambda: jax.jit(loss_and_grad), w.Gains.paper()
+    )
+    np.testing.assert_allclose(chunked_loss, loss, rtol=1e-13)
+    for a, b in zip(jax.tree.leaves(chunked_grad), jax.tree.leaves(grad), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)

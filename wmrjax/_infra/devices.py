@@ -8,6 +8,10 @@ multi-host run started with `jax.distributed.initialize`: then every process
 passes the same whole batch and gets the whole result back (docs/performance.md,
 "Several processes, a cluster, several GPUs").
 
+On a CPU, a batch of more than `CPU_CHUNK` scenarios per device runs in chunks of at
+most that many per device, one after the other, so that a chunk's working set stays in
+the caches (docs/performance.md, "2026-12-21: large batches in chunks").
+
 `map_chunks` runs a batch too large for one call (memory) a chunk at a time, every
 chunk of one shape (the last padded), so that it compiles once.
 
@@ -24,6 +28,7 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 BATCH_AXIS = "batch"
+CPU_CHUNK = 64  # scenarios per CPU device in one pass of over_devices (measured, see above)
 WHOLE_LOOP_THRESHOLD = 1_000_000_000  # bytes: compile any while loop up to this size as one kernel
 
 
@@ -144,14 +149,20 @@ def over_devices(fn, batch):
     batch is padded with copies of its last entry to a multiple of the device
     count, and the padding is cut from the result. Inside jit it places a
     sharding constraint; outside, it moves the batch onto the devices. A batch
-    smaller than the device count runs unsplit. In a multi-process run every process
-    passes the same whole batch; outside jit each gets the whole result (`whole`), inside
-    jit the result stays one global array split over the processes.
+    smaller than the device count runs unsplit. On CPU devices, a batch of more than
+    `CPU_CHUNK` entries per device runs in equal chunks of at most that many per device,
+    the last padded: inside jit each device maps fn over its own chunks in turn
+    (`jax.shard_map` of a `lax.map`), outside jit each chunk is one call. In a
+    multi-process run every process passes the same whole batch; outside jit each gets
+    the whole result (`whole`), inside jit the result stays one global array split over
+    the processes.
     """
     n_devices = len(jax.devices())
     n = _size(batch)
     if n < n_devices:
         return fn(batch)
+    if jax.default_backend() == "cpu" and n > CPU_CHUNK * n_devices:
+        return _in_chunks(fn, batch, CPU_CHUNK * n_devices)
     pad = -n % n_devices
     if pad:
         batch = padded(batch, n + pad)
@@ -165,3 +176,39 @@ def over_devices(fn, batch):
     if not traced and jax.process_count() > 1:
         out = whole(out)
     return jax.tree.map(lambda x: x[:n], out) if pad else out
+
+
+def _in_chunks(fn, batch, most: int):
+    """`over_devices`' fn(batch) in equal chunks of at most `most` entries (a multiple of
+    the device count), each split over all devices."""
+    n, n_devices = _size(batch), len(jax.devices())
+    size = chunk_size(n, most)
+    size += -size % n_devices
+    count = -(-n // size)
+    batch = padded(batch, count * size)
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(batch)):
+        out = _device_local_chunks(fn, batch, size // n_devices)
+    else:
+        parts = [
+            over_devices(fn, jax.tree.map(lambda x, i=i: x[i * size : (i + 1) * size], batch))
+            for i in range(count)
+        ]
+        out = jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
+    return jax.tree.map(lambda x: x[:n], out)
+
+
+def _device_local_chunks(fn, batch, per_device: int):
+    """fn over `batch`, each device mapping it over its own share in chunks of
+    `per_device` entries. Under `shard_map` a device's loop is its own: the same loop
+    split over the devices by XLA's partitioner made reverse mode 2-6x slower (docs/
+    performance.md). check_vma=False: the rollout's carries start from constants, which
+    shard_map's replication check would reject; fn's entries depend on their own only."""
+
+    def local(share):
+        chunks = jax.tree.map(lambda x: x.reshape(-1, per_device, *x.shape[1:]), share)
+        out = jax.lax.map(fn, chunks)
+        return jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), out)
+
+    spec = PartitionSpec(BATCH_AXIS)
+    mesh = Mesh(jax.devices(), (BATCH_AXIS,))
+    return jax.shard_map(local, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)(batch)

@@ -12,8 +12,10 @@ objects (`wmrjax.Controller`, `wmrjax.Plant`, `wmrjax.Saturation`); `simulate`,
 The steps are scanned in blocks of `BLOCK_STEPS`: a block evaluates the sines and
 cosines of the time signals exactly at its start, and each step advances them to its
 RK4 nodes by angle addition (`wmrjax.model.signals.rk4_nodes`: no transcendental per
-node). Blocks are checkpointed: reverse mode keeps one carry per block and recomputes
-one block at a time.
+node). Blocks and steps are checkpointed: reverse mode keeps one carry per block,
+recomputes a block's carries one block at a time, and each step's intermediates from
+its carry as that step is differentiated (docs/performance.md, "2026-12-21: a
+checkpoint per step").
 
 A rollout whose next state is unhealthy (`wmrjax.sim.divergence.health`) is frozen
 at its last healthy state: every later sample repeats it, costs stop growing
@@ -276,12 +278,14 @@ def _rollout(
         )
         return (next_carry, next_phases), next_carry.last
 
-    # the backward pass recomputes one block at a time: memory for one carry per block
+    # the backward pass recomputes one block at a time (memory for one carry per block),
+    # and within it each step from its carry: no per-step intermediates are stored
     @functools.partial(jax.checkpoint, prevent_cse=False)
     def block_body(carry, first):
         steps = first + jnp.arange(block, dtype=jnp.int32)
         phases = phases_at(scenario, first.astype(dtype) * dt)  # exact at every block's start
-        (carry, _), samples = jax.lax.scan(step_body, (carry, phases), steps)
+        recomputed_step = jax.checkpoint(step_body, prevent_cse=False)
+        (carry, _), samples = jax.lax.scan(recomputed_step, (carry, phases), steps)
         return carry, samples
 
     u0 = signals_at(scenario, zero)
@@ -432,7 +436,8 @@ def rollout_batch(
     """`rollout` vmapped over a batch of scenarios: a `Solution` with a leading axis on
     every leaf.
 
-    settings, options, save: as in `rollout`. The batch is split over all devices
+    settings, options, save: as in `rollout`. The batch is split over all devices, and
+    on a CPU run in chunks of at most `CPU_CHUNK` scenarios per device
     (`wmrjax._infra.devices.over_devices`); a diverged scenario is only a flag. This
     is the entry point the tuner uses too.
     """
