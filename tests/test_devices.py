@@ -19,13 +19,21 @@ def mean_loss(g):
 grad = jax.grad(mean_loss)(w.Gains.paper())
 traj = w.simulate_batch(w.Gains.paper(), batch, t_final=0.05)
 from wmrjax._infra import devices
-devices.CPU_CHUNK = 1  # each device's share in chunks of one scenario, one after the other
-grad_chunked = jax.grad(mean_loss)(w.Gains.paper())
+devices.CPU_CHUNK = 2  # 11 scenarios: each device's share of 4 in 2 chunks of 2 (1 padding)
+eleven = w.sample_scenarios(jax.random.PRNGKey(5), 11)
+def eleven_loss(g, b):
+    return w.tracking_cost_batch(g, b, t_final=0.5).loss.mean()
+if {devices} > 1:
+    assert "shard_map" in str(jax.make_jaxpr(eleven_loss)(w.Gains.paper(), eleven))
+grad_chunked = jax.jit(jax.grad(eleven_loss))(w.Gains.paper(), eleven)
+devices.CPU_CHUNK = 10**9
+grad_eleven = jax.jit(jax.grad(eleven_loss))(w.Gains.paper(), eleven)
 print(json.dumps({{
     "devices": len(jax.devices()),
     "loss": costs.loss.tolist(),
     "grad": [float(x) for leaf in grad for x in jax.numpy.ravel(leaf)],
     "grad_chunked": [float(x) for leaf in grad_chunked for x in jax.numpy.ravel(leaf)],
+    "grad_eleven": [float(x) for leaf in grad_eleven for x in jax.numpy.ravel(leaf)],
     "pose": traj.pose[:, -1].tolist(),
 }}))
 """
@@ -42,7 +50,9 @@ def test_sharded_batch_equals_unsharded():
     assert one["devices"] == 1 and three["devices"] == 3
     for field in ("loss", "grad", "pose"):
         np.testing.assert_allclose(three[field], one[field], rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(three["grad_chunked"], one["grad"], rtol=1e-12, atol=1e-12)
+    for run in (one, three):  # in chunks (3 devices: a shard_map), against one pass
+        np.testing.assert_allclose(run["grad_chunked"], one["grad_eleven"], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(three["grad_eleven"], one["grad_eleven"], rtol=1e-12, atol=1e-12)
 
 
 def test_configure_cpu_refuses_after_backend_start():
@@ -56,13 +66,13 @@ def test_configure_cpu_refuses_after_backend_start():
 
 
 def _chunked_and_whole(monkeypatch, make, arg):
-    """(in chunks of one entry per device, in one pass): make() builds the function anew
+    """(in chunks of two entries per device, in one pass): make() builds the function anew
     for each, so that no jit cache carries one's trace to the other."""
     from wmrjax._infra import devices
 
     whole_pass = make()(arg)
     with monkeypatch.context() as patch:
-        patch.setattr(devices, "CPU_CHUNK", 1)
+        patch.setattr(devices, "CPU_CHUNK", 2)
         return make()(arg), whole_pass
 
 
@@ -72,15 +82,22 @@ def test_a_batch_in_chunks_gives_what_one_pass_gives(monkeypatch):
 
     from wmrjax._infra.devices import over_devices
 
+    # 7 entries, each its own numbers: a chunk out of order or out of place shows
     batch = {"x": jnp.linspace(0.0, 1.0, 21).reshape(7, 3), "y": jnp.arange(7.0)}
+    calls = []
 
     def fn(b):  # each entry its own: a sum over its own row only
+        calls.append(jax.tree.leaves(b)[0].shape[0])
         return jax.vmap(lambda e: jnp.sin(e["x"]).sum() * e["y"] + e["y"] ** 2)(b)
 
     def loss(scale):
         return jnp.sum(over_devices(fn, jax.tree.map(lambda v: scale * v, batch)) ** 2)
 
+    n_devices = len(jax.devices())
+    chunk = 2 * n_devices
     eager = _chunked_and_whole(monkeypatch, lambda: lambda b: over_devices(fn, b), batch)
+    if n_devices < 4:  # 7 entries are more than 2 per device: chunks of 2 per device
+        assert calls[1:] == [chunk] * -(-7 // chunk)
     jitted = _chunked_and_whole(monkeypatch, lambda: jax.jit(lambda b: over_devices(fn, b)), batch)
     for chunked, whole_pass in (eager, jitted):
         assert chunked.shape == (7,)
@@ -95,21 +112,23 @@ def test_rollouts_in_chunks_give_what_one_pass_gives(monkeypatch):
     import jax
 
     import wmrjax as w
+    from wmrjax._infra import devices
 
     batch = w.sample_scenarios(jax.random.PRNGKey(4), 5)  # 5: the last chunk padded
 
     def losses(b):
         return w.tracking_cost_batch(w.Gains.paper(), b, t_final=0.3).loss
 
-    def loss_and_grad(gains):
-        def mean_loss(g):
-            return w.tracking_cost_batch(g, batch, t_final=0.3).loss.mean()
-
-        return jax.value_and_grad(mean_loss)(gains)
+    def mean_loss(g):  # the batch closed over: concrete, inside a traced function
+        return w.tracking_cost_batch(g, batch, t_final=0.3).loss.mean()
 
     np.testing.assert_array_equal(*_chunked_and_whole(monkeypatch, lambda: losses, batch))
+    with monkeypatch.context() as patch:  # one loop in the program, not a copy per chunk
+        patch.setattr(devices, "CPU_CHUNK", 2)
+        program = str(jax.make_jaxpr(mean_loss)(w.Gains.paper()))
+        assert program.count("shard_map") == 1
     (chunked_loss, chunked_grad), (loss, grad) = _chunked_and_whole(
-        monkeypatch, lambda: jax.jit(loss_and_grad), w.Gains.paper()
+        monkeypatch, lambda: jax.jit(jax.value_and_grad(mean_loss)), w.Gains.paper()
     )
     np.testing.assert_allclose(chunked_loss, loss, rtol=1e-13)
     for a, b in zip(jax.tree.leaves(chunked_grad), jax.tree.leaves(grad), strict=True):

@@ -10,7 +10,8 @@ passes the same whole batch and gets the whole result back (docs/performance.md,
 
 On a CPU, a batch of more than `CPU_CHUNK` scenarios per device runs in chunks of at
 most that many per device, one after the other, so that a chunk's working set stays in
-the caches (docs/performance.md, "2026-12-21: large batches in chunks").
+the caches (docs/performance.md, "2026-12-21: a checkpoint per step, and large batches
+in chunks").
 
 `map_chunks` runs a batch too large for one call (memory) a chunk at a time, every
 chunk of one shape (the last padded), so that it compiles once.
@@ -155,7 +156,7 @@ def over_devices(fn, batch):
     (`jax.shard_map` of a `lax.map`), outside jit each chunk is one call. In a
     multi-process run every process passes the same whole batch; outside jit each gets
     the whole result (`whole`), inside jit the result stays one global array split over
-    the processes.
+    the processes. fn must not call `over_devices` itself.
     """
     n_devices = len(jax.devices())
     n = _size(batch)
@@ -186,7 +187,7 @@ def _in_chunks(fn, batch, most: int):
     size += -size % n_devices
     count = -(-n // size)
     batch = padded(batch, count * size)
-    if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(batch)):
+    if _tracing(batch):
         out = _device_local_chunks(fn, batch, size // n_devices)
     else:
         parts = [
@@ -197,12 +198,23 @@ def _in_chunks(fn, batch, most: int):
     return jax.tree.map(lambda x: x[:n], out)
 
 
+def _tracing(batch) -> bool:
+    """Whether this runs inside a JAX transformation (jit, grad, vmap): a traced batch, or
+    a concrete one closed over by a traced function, whose chunks must then be one loop
+    in the program rather than one copy of fn per chunk."""
+    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(batch))
+    return traced or not jax._src.core.trace_state_clean()
+
+
 def _device_local_chunks(fn, batch, per_device: int):
     """fn over `batch`, each device mapping it over its own share in chunks of
     `per_device` entries. Under `shard_map` a device's loop is its own: the same loop
     split over the devices by XLA's partitioner made reverse mode 2-6x slower (docs/
-    performance.md). check_vma=False: the rollout's carries start from constants, which
-    shard_map's replication check would reject; fn's entries depend on their own only."""
+    performance.md). check_vma=False: with the check, tracing fails on the rollout's
+    scan, whose carries start from constants (unvarying) and come out varying. Without
+    it, the cotangent of a value fn closes over (the gains) is summed over the devices,
+    as it must be: every output keeps the batch axis (tests/test_devices.py checks the
+    gradient on three devices)."""
 
     def local(share):
         chunks = jax.tree.map(lambda x: x.reshape(-1, per_device, *x.shape[1:]), share)

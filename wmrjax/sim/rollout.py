@@ -15,7 +15,7 @@ RK4 nodes by angle addition (`wmrjax.model.signals.rk4_nodes`: no transcendental
 node). Blocks and steps are checkpointed: reverse mode keeps one carry per block,
 recomputes a block's carries one block at a time, and each step's intermediates from
 its carry as that step is differentiated (docs/performance.md, "2026-12-21: a
-checkpoint per step").
+checkpoint per step, and large batches in chunks").
 
 A rollout whose next state is unhealthy (`wmrjax.sim.divergence.health`) is frozen
 at its last healthy state: every later sample repeats it, costs stop growing
@@ -437,7 +437,7 @@ def rollout_batch(
     every leaf.
 
     settings, options, save: as in `rollout`. The batch is split over all devices, and
-    on a CPU run in chunks of at most `CPU_CHUNK` scenarios per device
+    on a CPU run in chunks of at most `wmrjax._infra.devices.CPU_CHUNK` scenarios per device
     (`wmrjax._infra.devices.over_devices`); a diverged scenario is only a flag. This
     is the entry point the tuner uses too.
     """
