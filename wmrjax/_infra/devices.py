@@ -64,9 +64,14 @@ def configure_cpu(
     return True
 
 
+def _mesh() -> Mesh:
+    """All devices along the batch axis."""
+    return Mesh(jax.devices(), (BATCH_AXIS,))
+
+
 def batch_sharding() -> NamedSharding:
     """Leading axis split over all devices, everything else replicated."""
-    return NamedSharding(Mesh(jax.devices(), (BATCH_AXIS,)), PartitionSpec(BATCH_AXIS))
+    return NamedSharding(_mesh(), PartitionSpec(BATCH_AXIS))
 
 
 def replicate(tree):
@@ -75,7 +80,7 @@ def replicate(tree):
     Parameters and optimiser state that start this way keep one placement from
     the first step on, so the step compiles once.
     """
-    sharding = NamedSharding(Mesh(jax.devices(), (BATCH_AXIS,)), PartitionSpec())
+    sharding = NamedSharding(_mesh(), PartitionSpec())
     return jax.device_put(tree, sharding)
 
 
@@ -222,5 +227,4 @@ def _device_local_chunks(fn, batch, per_device: int):
         return jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), out)
 
     spec = PartitionSpec(BATCH_AXIS)
-    mesh = Mesh(jax.devices(), (BATCH_AXIS,))
-    return jax.shard_map(local, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)(batch)
+    return jax.shard_map(local, mesh=_mesh(), in_specs=spec, out_specs=spec, check_vma=False)(batch)

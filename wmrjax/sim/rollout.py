@@ -280,11 +280,12 @@ def _rollout(
 
     # the backward pass recomputes one block at a time (memory for one carry per block),
     # and within it each step from its carry: no per-step intermediates are stored
+    recomputed_step = jax.checkpoint(step_body, prevent_cse=False)
+
     @functools.partial(jax.checkpoint, prevent_cse=False)
     def block_body(carry, first):
         steps = first + jnp.arange(block, dtype=jnp.int32)
         phases = phases_at(scenario, first.astype(dtype) * dt)  # exact at every block's start
-        recomputed_step = jax.checkpoint(step_body, prevent_cse=False)
         (carry, _), samples = jax.lax.scan(recomputed_step, (carry, phases), steps)
         return carry, samples
 
