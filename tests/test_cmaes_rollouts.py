@@ -27,7 +27,7 @@ def test_cmaes_counts_the_rollouts_it_runs(tmp_path, monkeypatch):
     scenarios = w.sample_scenarios(jax.random.PRNGKey(0), BATCH)
     batch = Batch(scenarios, batch_costs(w.Gains.paper(), scenarios, w.Robust(), settings))
     method = cmaes_method(objective, sigma0=0.1, popsize=POPULATION, box=space.box(), seed=0)
-    _, history, _ = run(
+    history = run(
         method,
         space.to_vector(w.Gains.paper()),
         space=space,
@@ -38,7 +38,7 @@ def test_cmaes_counts_the_rollouts_it_runs(tmp_path, monkeypatch):
         checkpoint_every=0,
         out_dir=tmp_path,
         log=lambda line: None,
-    )
+    ).history
     counts = [row["rollouts"] for row in history]
     assert counts == [g * POPULATION * BATCH for g in range(GENERATIONS + 1)]
     assert sum(ran) == counts[-1] == GENERATIONS * POPULATION * BATCH  # as many as it ran

@@ -69,13 +69,23 @@ def test_the_attack_raises_every_score_within_the_box():
 @pytest.mark.slow
 def test_a_tiny_adversarial_run_writes_its_result(tmp_path):
     out = tmp_path / "robust"
-    args = [*TINY, "--iterations", "2", "--robust", "adversarial", "--out", str(out)]
+    check = ("--adversary-check-restarts", "2", "--adversary-check-steps", "2")
+    args = [*TINY, *check, "--iterations", "2", "--robust", "adversarial", "--out", str(out)]
     result = optimize.main(args)
     saved = json.loads((out / "config.json").read_text())
     assert saved["robust"] == "adversarial" and saved["adversary_steps"] == 2
+    assert saved["adversary_cost_rate"] == 0.02 and saved["adversary_check_steps"] == 2
     run = result["methods"]["gradient"]
     assert run["rollouts"] == 2 * 2 * 4  # iterations × batch × (2 + ascent steps)
     assert np.isfinite(run["heldout_loss_after"])
+    selection = run["selection"]  # tuning.robust_choice's, over iterations 0 and 2
+    assert [row["iteration"] for row in selection["candidates"]] == [0, 2]
+    assert selection["candidates"][0]["attacked"]
+    assert selection["fallback"] == result["worse_than_start"]
+    assert selection["fallback"] == (selection["returned"] == "initial gains")
+    if selection["fallback"]:
+        assert run["final_gains"] == result["initial_gains"]
+    assert (out / "gains_final.json").exists() == (selection["returned"] != "final")
 
 
 def test_the_attack_starts_at_the_drawn_scenarios():

@@ -421,7 +421,7 @@ def test_the_exit_status_tells_a_script_that_the_tuner_ended_worse():
     assert optimize.exit_status({"worse_than_start": True}) == WORSE_THAN_START == 3
 
 
-def test_the_harness_keeps_the_best_evaluated_iterate_across_a_resume(tmp_path, monkeypatch):
+def test_the_harness_keeps_its_evaluated_iterates_across_a_resume(tmp_path, monkeypatch):
     from tuning.harness import _best_of, run
     from tuning.tuner import Method, StepInfo
 
@@ -449,8 +449,13 @@ def test_the_harness_keeps_the_best_evaluated_iterate_across_a_resume(tmp_path, 
             log=lambda line: None,
         )
 
-    theta, history, best = go(resume=False)
+    theta, history, best, archive = go(resume=False)
     assert theta[0] == 4.0 and best.iteration == 2 and best.heldout_loss == 3.0
+    assert [(e.iteration, e.heldout_loss, e.theta[0]) for e in archive] == [
+        (0, 5.0, 0.0),
+        (2, 3.0, 2.0),
+        (4, 4.0, 4.0),
+    ]
     np.testing.assert_array_equal(best.theta, np.full(8, 2.0))
     again = _best_of(
         history, w.gain_space()
@@ -468,9 +473,12 @@ def test_the_harness_keeps_the_best_evaluated_iterate_across_a_resume(tmp_path, 
     with pytest.raises(KeyboardInterrupt):
         go(resume=False)
     monkeypatch.undo()
-    resumed = go(resume=True).best  # the checkpoint's, at iteration 2; step 4 is worse
-    assert resumed.iteration == 2 and resumed.heldout_loss == 3.0
-    np.testing.assert_array_equal(resumed.theta, best.theta)
+    resumed = go(resume=True)  # from the checkpoint at iteration 2; step 4 is worse
+    assert resumed.best.iteration == 2 and resumed.best.heldout_loss == 3.0
+    np.testing.assert_array_equal(resumed.best.theta, best.theta)
+    assert [e.iteration for e in resumed.archive] == [0, 2, 4]
+    for entry, kept in zip(resumed.archive, archive, strict=True):
+        np.testing.assert_array_equal(entry.theta, kept.theta)
 
 
 @pytest.mark.slow
@@ -557,6 +565,13 @@ OLD_CONFIG_JSON = {
 }
 
 
+# settings added after OLD_CONFIG_JSON was written, at their defaults
+ADDED_SINCE = {
+    **{"adversary_cost_rate": 0.02, "adversary_check_restarts": 4},
+    "adversary_check_steps": 40,
+}
+
+
 def test_a_flat_config_json_of_the_old_format_resumes_into_the_sub_configs(tmp_path):
     (tmp_path / "config.json").write_text(json.dumps(OLD_CONFIG_JSON))
     config = optimize.read_config(["--resume", "--out", str(tmp_path)])
@@ -565,10 +580,11 @@ def test_a_flat_config_json_of_the_old_format_resumes_into_the_sub_configs(tmp_p
     assert config.weights.tracking == 1.5 and config.cmaes.sigma == 0.4
     assert config.output.export == "yaml" and not config.output.plots
     assert config.output.out == str(tmp_path)  # the run's directory, wherever it moved
-    # written again, it is the same file: the same keys in the same order
+    # written again, it is the same file, the same keys in the same order, with the
+    # settings added since at their defaults
     again = config.to_dict()
-    assert list(again) == list(OLD_CONFIG_JSON)
-    assert again == {**OLD_CONFIG_JSON, "out": str(tmp_path)}
+    assert [key for key in again if key not in ADDED_SINCE] == list(OLD_CONFIG_JSON)
+    assert again == {**OLD_CONFIG_JSON, **ADDED_SINCE, "out": str(tmp_path)}
     assert optimize.read_config(["--config", str(tmp_path / "config.json")]).output.out is None
 
 
@@ -589,6 +605,7 @@ OFF_DEFAULT = {
     **{"heldout_size": 2, "seed": 4, "heldout_seed": 5, "learning_rate": 0.2, "lr_final": 0.5},
     **{"clip_norm": 2.0, "average_fraction": 0.5, "robust": "adversarial"},
     **{"adversary_steps": 3, "adversary_step_size": 0.1, "adversary_share": 0.5},
+    **{"adversary_cost_rate": 0.05, "adversary_check_restarts": 3, "adversary_check_steps": 4},
     **{"weight_transient": 1.0, "weight_tracking": 1.5, "weight_settled": 2.0},
     **{"weight_rms_torque": 1.0, "weight_peak_torque": 1.0, "weight_divergence": 5.0},
     **{"weight_worst": 0.25, "weight_worst_fraction": 0.5, "weight_no_worse": 10.0},

@@ -126,6 +126,20 @@ class AdversaryConfig:
     share: float = option(
         0.25, "--robust adversarial: the weight of the attacked scenarios' terms, in [0, 1]"
     )
+    cost_rate: float = option(
+        0.02,
+        "--robust adversarial: the nominal cost accepted per unit of attacked improvement. "
+        "It returns the evaluated iterate of lowest attacked worst ISE w whose attack finds "
+        "no divergence and whose every held-out mean is at most cost_rate × f worse than the "
+        "initial gains', f = 1 - w/w0 > 0; where none is, the initial gains and exit status "
+        "3 (tuning.robust_choice)",
+    )
+    check_restarts: int = option(
+        4, "--robust adversarial: starting points of the search that attacks the candidates"
+    )
+    check_steps: int = option(
+        40, "--robust adversarial: ascent steps of that search from each starting point"
+    )
 
 
 WEIGHT_HELP = {  # tuning.objective.Weights: each term is 1 for the initial gains
@@ -261,7 +275,9 @@ class TuneConfig:
         "worst case within the slip box of experiments.worst_case --space paper_box, widened to "
         "hold the training distribution's slips (PGD, warm-started from the scenario's last "
         "visit), then descends on the objective of the drawn scenarios plus --adversary-share × "
-        "the attacked ones' terms but torque (tuning.adversary)",
+        "the attacked ones' terms but torque (tuning.adversary); it returns the evaluated "
+        "iterate most robust under a fixed attack whose nominal cost --adversary-cost-rate "
+        "accepts (tuning.robust_choice)",
         choices=ROBUST,
     )
     error_start: float = option(3.0, "s; end of the transient, start of tracking under slip")
@@ -387,7 +403,8 @@ SUBCONFIGS = {  # TuneConfig's field -> its sub-config class
 KEYS = (
     *("controller", "method", "iterations", "batch_size", "pool_size", "heldout_size", "seed"),
     *("heldout_seed", "learning_rate", "lr_final", "clip_norm", "average_fraction", "robust"),
-    *("adversary_steps", "adversary_step_size", "adversary_share"),
+    *("adversary_steps", "adversary_step_size", "adversary_share", "adversary_cost_rate"),
+    *("adversary_check_restarts", "adversary_check_steps"),
     *(f"weight_{name}" for name in Weights._fields),
     *("error_start", "settle", "barrier_width", "ranges", "scenario"),
     *("accept_failed_identification", "scenario_spread", "export", "ros_node", "t_final", "dt"),
@@ -436,6 +453,8 @@ POSITIVE = (
     "cmaes_generations",
     "cmaes_sigma",
     "adversary_step_size",
+    "adversary_check_restarts",
+    "adversary_check_steps",
 )
 NONNEGATIVE = (
     "heldout_size",
@@ -446,6 +465,7 @@ NONNEGATIVE = (
     "checkpoint_every",
     "adversary_steps",
     "adversary_share",
+    "adversary_cost_rate",
     "scenario_spread",
     *(name for name in FIELDS if name.startswith("weight_")),
 )

@@ -15,7 +15,8 @@ CHECKPOINT = "checkpoint_{}.pkl"
 
 
 class Best(NamedTuple):
-    """The evaluated iterate with the lowest held-out loss (iteration 0: the initial one)."""
+    """An evaluated iterate (iteration 0: the initial one); `Run.best` is the one with
+    the lowest held-out loss."""
 
     iteration: int
     theta: Any
@@ -23,11 +24,14 @@ class Best(NamedTuple):
 
 
 class Run(NamedTuple):
-    """What `run` returns: the method's final theta, the history rows, and the `Best`."""
+    """What `run` returns: the method's final theta, the history rows, the `Best`, and
+    every evaluated iterate in order (`archive`, each a `Best` of its own: iteration,
+    theta, held-out loss; the first is theta0)."""
 
     theta: Any
     history: list[dict]
     best: Best
+    archive: list[Best]
 
 
 def _legend_columns() -> tuple[str, ...]:
@@ -77,8 +81,8 @@ def run(
     resume: bool = False,
     log: Callable[[str], None] = print,
 ) -> Run:
-    """Run `iterations` steps of `method`; returns its final theta, the history rows
-    and the `Best` evaluated iterate.
+    """Run `iterations` steps of `method`; returns its final theta, the history rows,
+    the `Best` evaluated iterate and all of them (a `Run`).
 
     space: the parameters' space; the rows have a column per entry (`ParamSpace.columns`).
     Row 0 is the evaluation of theta0. With `resume`, the latest checkpoint of
@@ -93,6 +97,7 @@ def run(
             saved = pickle.load(f)
         state, start, history = saved["state"], saved["iteration"], saved["history"]
         best = saved["best"] if "best" in saved else _best_of(history, space)  # older
+        archive = saved["archive"] if "archive" in saved else _archive_of(history, space)
         log(f"[{method.name}] resumed from {path} at iteration {start}")
     else:
         state, start = method.init(theta0), 0
@@ -107,6 +112,7 @@ def run(
         }
         history = [{**first, **space.columns(theta0), **_scalars(evaluate(theta0))}]
         best = Best(0, theta0, history[0]["heldout_loss"])
+        archive = [best]
     log(_legend(method.name))
     elapsed0 = history[-1]["elapsed_s"]
     rollouts = history[-1]["rollouts"]
@@ -118,23 +124,33 @@ def run(
         row = {"iteration": it + 1, **info._asdict(), "rollouts": rollouts}
         if (it + 1) % eval_every == 0 or it + 1 == iterations:
             row.update(_scalars(evaluate(theta)))
+            archive.append(Best(it + 1, theta, row["heldout_loss"]))
             if row["heldout_loss"] < best.heldout_loss:
-                best = Best(it + 1, theta, row["heldout_loss"])
+                best = archive[-1]
         row["elapsed_s"] = elapsed0 + time.perf_counter() - clock
         row.update(space.columns(theta))
         history.append(row)
         pace = (time.perf_counter() - clock) / (it + 1 - start)  # s per iteration, this run
         log(_progress(method.name, row, space.names(), pace * (iterations - it - 1)))
-        if checkpoint_every and (it + 1) % checkpoint_every == 0:
-            _save(path, {"state": state, "iteration": it + 1, "history": history, "best": best})
-    return Run(method.params(state), history, best)
+        if checkpoint_every and ((it + 1) % checkpoint_every == 0 or it + 1 == iterations):
+            saved = {"state": state, "iteration": it + 1, "history": history}
+            _save(path, {**saved, "best": best, "archive": archive})
+    return Run(method.params(state), history, best, archive)
+
+
+def _archive_of(history: list[dict], space: ParamSpace) -> list[Best]:
+    """The evaluated iterates of history rows (a checkpoint from before they were
+    saved): theta from the parameter columns (`ParamSpace.from_columns`)."""
+    return [
+        Best(r["iteration"], space.from_columns(r), r["heldout_loss"])
+        for r in history
+        if "heldout_loss" in r
+    ]
 
 
 def _best_of(history: list[dict], space: ParamSpace) -> Best:
-    """The `Best` of history rows (a checkpoint from before it was saved): theta from
-    the parameter columns (`ParamSpace.from_columns`)."""
-    row = min((r for r in history if "heldout_loss" in r), key=lambda r: r["heldout_loss"])
-    return Best(row["iteration"], space.from_columns(row), row["heldout_loss"])
+    """The `Best` of history rows (a checkpoint from before it was saved)."""
+    return min(_archive_of(history, space), key=lambda entry: entry.heldout_loss)
 
 
 def _scalars(evaluation: dict) -> dict:

@@ -57,8 +57,9 @@ files written to --out:
                            by path, e.g. lam1), held-out loss
   gains.json               the tuned parameters, by field (wmrjax.Gains.load reads the
                            robust controller's; ParamSpace.load any controller's);
-                           gains_cmaes.json as well with --method both; after a
-                           fallback (below) gains_final.json: the tuner's own final ones
+                           gains_cmaes.json as well with --method both; where the
+                           returned gains are not the final ones (below),
+                           gains_final.json: the tuner's own final ones
   gains.yaml, gains_ros2.yaml   with --export yaml,ros2: the returned gains as YAML and as a
                            ROS 2 parameter file, units in comments (wmrjax.io.export), the
                            controller model tuned with in the header; written after
@@ -70,7 +71,8 @@ the gains returned (gains.json; "final_gains" in result.json): each tuner's fina
 gains (the gradient tuner's: the mean of its iterates, --average-fraction); if those are
 worse than the initial gains on the held-out loss, instead the gains with the lowest
 held-out loss among those evaluated every --eval-every steps (the initial gains among
-them), with a WARNING and result.json's "selection" saying which. A WARNING also names
+them), with a WARNING and result.json's "selection" saying which. --robust adversarial
+chooses by its own criterion instead (--adversary-cost-rate). A WARNING also names
 every held-out mean (at dt/4) that the returned gains make worse.
 
 """

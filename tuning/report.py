@@ -4,6 +4,7 @@ scenarios, per-scenario table and dt/4 check, and the comparison of the tuners."
 import numpy as np
 
 from tuning.evaluation import METRICS, mean_of_defined
+from tuning.robust_choice import worst_change
 
 STAR_LEGEND = "* a named scenario outside the ranges of wmrjax.SampleRanges()"
 
@@ -113,4 +114,27 @@ def format_comparison(comparison: dict) -> str:
     ):
         reach = comparison[key][who] if key == "own_best_at" else comparison[key]
         lines.append(f"  {who} to {whose}: {times(reach)}")
+    return "\n".join(lines)
+
+
+def format_robust_choice(name: str, selection: dict) -> str:
+    """The candidates of --robust adversarial (`tuning.robust_choice.choose`), a line each:
+    held-out loss, the largest nominal change, attacked worst ISE, f and the verdict."""
+    check = selection["check"]
+    lines = [
+        f"[{name}] --robust adversarial's choice: {selection['criterion']}; cost_rate "
+        f"{check['cost_rate']:g}; the attack: {check['restarts']} starts × "
+        f"{check['steps']} steps over experiments.worst_case's paper box"
+    ]
+    for row in selection["candidates"]:
+        attacked = ""
+        if row["attacked"]:
+            lost = " diverged" if row["attack_diverged"] else ""
+            attacked = f", worst ISE {row['attacked_worst']:.4g}{lost}"
+        f = f" f {row['improvement']:+.2f}" if "improvement" in row else ""
+        lines.append(
+            f"  it {row['iteration']:3d} held-out loss {row['heldout_loss']:.4f}, most worse "
+            f"{worst_change(row)}{attacked}{f}: {row['verdict']}"
+        )
+    lines.append(f"  returned: {selection['returned']}")
     return "\n".join(lines)

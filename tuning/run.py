@@ -40,10 +40,12 @@ from tuning.report import (
     format_dt_check,
     format_loss,
     format_report,
+    format_robust_choice,
     format_scenarios,
     format_worst,
     star_legend,
 )
+from tuning.robust_choice import Check, check_search, choose
 from tuning.selection import select, stem, warning_lines, worse_metrics
 from wmrjax import Controller, FeedbackLinearization, Robust, SampleRanges
 from wmrjax._infra.devices import replicate
@@ -149,9 +151,9 @@ def tune(
         fl_before = user_metrics(costs_of(params0, heldout, fl_objective))
         print(format_baseline(fl_before, names), flush=True)
 
-    histories, finals, bests = {}, {}, {}
+    histories, finals, bests, archives = {}, {}, {}, {}
     for method, iterations in methods(config, objective, box, pool, ranges):
-        theta, history, best = run(
+        theta, history, best, archive = run(
             method,
             theta0,
             space=space,
@@ -165,13 +167,19 @@ def tune(
             log=(lambda line: None) if quiet else print,
         )
         histories[method.name], finals[method.name], bests[method.name] = history, theta, best
+        archives[method.name] = archive
 
     fine_before = user_metrics(reference)
     results, returned, fine_reports = {}, {}, {}
     for name, final in finals.items():
         final_eval = heldout_eval(final)
-        selection = select(final_eval["heldout_loss"], before["heldout_loss"], bests[name])
-        theta = bests[name].theta if selection["fallback"] else final
+        if config.robust == "adversarial":  # its own criterion (tuning.robust_choice)
+            print(f"[{name}] --robust adversarial: attacking the candidates", flush=True)
+            selection, theta = _robust_choice(config, objective, archives[name], heldout_eval)
+            print(format_robust_choice(name, selection), flush=True)
+        else:
+            selection = select(final_eval["heldout_loss"], before["heldout_loss"], bests[name])
+            theta = bests[name].theta if selection["fallback"] else final
         if selection["fallback"]:
             final_report = compare(names, before["per_scenario"], final_eval["per_scenario"])
             selection["final_gains"] = space.to_dict(space.to_params(final))
@@ -202,7 +210,7 @@ def tune(
         returned[name], fine_reports[name] = params, fine_report
         gains = stem(name, finals)
         space.save(params, out / f"{gains}.json")
-        if selection["fallback"]:  # the tuner's own final gains, for a user who wants them
+        if selection["returned"] != "final":  # the tuner's own, for a user who wants them
             space.save(space.to_params(final), out / f"{gains}_final.json")
         print(format_loss(name, results[name]))
         print(format_report(fine_report, f"[{name}] at dt/4 = {config.dt / 4:g} s"))
@@ -266,3 +274,17 @@ def tune(
     for warning in result["warnings"]:
         print(warning)
     return result
+
+
+def _robust_choice(config: TuneConfig, objective, archive, heldout_eval):
+    """(selection, θ) of --robust adversarial: `tuning.robust_choice.choose` with the
+    config's knob and check."""
+    adversary = config.adversary
+    check = Check(
+        cost_rate=adversary.cost_rate,
+        restarts=adversary.check_restarts,
+        steps=adversary.check_steps,
+        seed=config.data.seed,
+    )
+    search = check_search(objective, check)
+    return choose(archive, heldout_eval, objective.space, search, check, archive[-1].iteration)

@@ -47,7 +47,12 @@ def warning_lines(name: str, selection: dict, worse: dict[str, float]) -> list[s
     fallback; worse: the `worse_metrics` of the returned gains at dt/4.
     """
     lines = []
-    if selection["fallback"]:
+    if selection["fallback"] and "why" in selection:  # --robust adversarial's own criterion
+        lines.append(
+            f"[{name}] WARNING: --robust adversarial returns the initial gains: "
+            f"{selection['why']}; `python -m tuning.optimize` exits with status {WORSE_THAN_START}"
+        )
+    elif selection["fallback"]:
         final_worse = selection["final_worse_metrics"]
         lines.append(
             f"[{name}] WARNING: the tuner ended worse than it started: held-out loss "

@@ -11,6 +11,7 @@ by it). "Diverges" is no objective of its own: every search also reports when it
 first found a divergence (a value of +inf).
 """
 
+import functools
 import math
 import time
 from typing import NamedTuple
@@ -22,12 +23,12 @@ import numpy as np
 import optax
 from jax import Array
 
-from wmrjax._infra.devices import map_chunks
+from wmrjax._infra.devices import map_chunks, over_devices
 from wmrjax._infra.numerics import worst_index
 from wmrjax.control.protocol import Controller
 from wmrjax.search.scenario_space import ScenarioSpace
 from wmrjax.sim.costs import CostConfig, Costs
-from wmrjax.sim.rollout import rollout_batch
+from wmrjax.sim.rollout import rollout, rollout_batch
 from wmrjax.sim.settings import Settings
 
 # objective: (the Costs field it reads, the surrogate's charge per second at the barrier
@@ -123,6 +124,62 @@ def ascent_step(attack: Attack, space: ScenarioSpace, optimizer):
         return thetas, opt_state, value, diverged
 
     return step
+
+
+def _costs_of_each(attack: Attack, space: ScenarioSpace, params, thetas: Array) -> Costs:
+    """Costs (m, r) of m parameter sets (params: a leading axis m on every leaf), each
+    rolled out at its own r points thetas (m, r, size)."""
+    m, r, size = thetas.shape
+    repeated = jax.tree.map(lambda p: jnp.repeat(p, r, axis=0), params)
+    scenarios = jax.vmap(space.scenario)(thetas.reshape(m * r, size))
+    one = functools.partial(rollout, attack.controller, settings=attack.settings)
+    costs = over_devices(lambda batch: jax.vmap(one)(*batch).costs, (repeated, scenarios))
+    return jax.tree.map(lambda x: x.reshape(m, r), costs)
+
+
+def ascent_of_each(attack: Attack, space: ScenarioSpace, optimizer):
+    """(params, thetas, opt_state) -> (thetas, opt_state, value, diverged): `ascent_step`
+    for m parameter sets at once (params: a leading axis m on every leaf; thetas
+    (m, r, size): r restarts each; value, diverged (m, r)), the parameters an argument
+    (`attack.params` is not read), so that one compile serves any parameter sets. Jitted."""
+
+    @jax.jit
+    def step(params, thetas, opt_state):
+        def total(thetas):
+            costs = _costs_of_each(attack, space, params, thetas)
+            value, surrogate = attack_scores(costs, attack)
+            return jnp.sum(surrogate), (value, costs.diverged)
+
+        ascend = projected_ascent(total, optimizer, space.project)
+        thetas, opt_state, (value, diverged) = ascend(thetas, opt_state)
+        return thetas, opt_state, value, diverged
+
+    return step
+
+
+def worst_of_each(step, optimizer, space: ScenarioSpace, params, key: Array, restarts, steps):
+    """The same search against m parameter sets (a paired comparison): from the same
+    `restarts` uniform points for every set, `steps` projected steps of
+    `ascent_of_each`'s `step`, each set's points moving up its own rollouts.
+
+    Returns:
+        (worst (m,), diverged (m,)): per parameter set, the largest value found at the
+        points visited whose rollout did not diverge (-inf if none; a NaN value is
+        skipped), and whether any diverged.
+    """
+    if restarts < 1 or steps < 1:
+        raise ValueError(f"need restarts >= 1 and steps >= 1, got {restarts} and {steps}")
+    m = jax.tree.leaves(params)[0].shape[0]
+    thetas = jnp.broadcast_to(space.sample(key, restarts), (m, restarts, space.size))
+    opt_state = optimizer.init(thetas)
+    worst, diverged = np.full(m, -np.inf), np.zeros(m, dtype=bool)
+    for _ in range(steps):
+        thetas, opt_state, value, lost = step(params, thetas, opt_state)
+        value, lost = np.asarray(value), np.asarray(lost)
+        healthy = np.where(lost | np.isnan(value), -np.inf, value)
+        worst = np.maximum(worst, healthy.max(axis=1))
+        diverged |= lost.any(axis=1)
+    return worst, diverged
 
 
 class SearchResult(NamedTuple):
