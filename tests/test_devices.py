@@ -107,6 +107,27 @@ def test_a_batch_in_chunks_gives_what_one_pass_gives(monkeypatch):
     assert np.isfinite(grads[0]) and grads[0] != 0
 
 
+def test_the_baseline_runs_in_chunks_with_its_gains_on_every_device(monkeypatch):
+    """FL rolled out in chunks under jit, its gains replicated over the devices as the
+    tuner places them: that placement does not hold inside the chunks' shard_map, so
+    nothing may carry it there (FL's zeros_like of a gain did: a ValueError)."""
+    import jax
+
+    import wmrjax as w
+    from wmrjax._infra.devices import replicate
+
+    batch = w.sample_scenarios(jax.random.PRNGKey(1), 5)
+    gains = replicate(w.Gains.paper())
+
+    def make():
+        fl = w.FeedbackLinearization()
+        return jax.jit(lambda g: w.rollout_batch(fl, g, batch, t_final=0.05).costs.loss)
+
+    chunked, whole_pass = _chunked_and_whole(monkeypatch, make, gains)
+    np.testing.assert_array_equal(chunked, whole_pass)
+    assert np.all(np.isfinite(chunked))
+
+
 @pytest.mark.slow
 def test_rollouts_in_chunks_give_what_one_pass_gives(monkeypatch):
     import jax

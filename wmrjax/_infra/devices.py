@@ -153,12 +153,12 @@ def over_devices(fn, batch):
     fn must map a batch (a pytree with a common leading axis) to a pytree with
     the same leading axis, each entry depending on its own scenario only. The
     batch is padded with copies of its last entry to a multiple of the device
-    count, and the padding is cut from the result. Inside jit it places a
-    sharding constraint; outside, it moves the batch onto the devices. A batch
-    smaller than the device count runs unsplit. On CPU devices, a batch of more than
-    `CPU_CHUNK` entries per device runs in equal chunks of at most that many per device,
-    the last padded: inside jit each device maps fn over its own chunks in turn
-    (`jax.shard_map` of a `lax.map`), outside jit each chunk is one call. In a
+    count, and the padding is cut from the result. Inside any JAX transformation each
+    device runs fn on its own share (`jax.shard_map`); outside, it moves the batch onto
+    the devices. A batch smaller than the device count runs unsplit. On CPU devices, a
+    batch of more than `CPU_CHUNK` entries per device runs in equal chunks of at most
+    that many per device, the last padded: inside jit each device maps fn over its own
+    chunks in turn (a `lax.map` in the `shard_map`), outside jit each chunk is one call. In a
     multi-process run every process passes the same whole batch; outside jit each gets
     the whole result (`whole`), inside jit the result stays one global array split over
     the processes. fn must not call `over_devices` itself.
@@ -172,15 +172,13 @@ def over_devices(fn, batch):
     pad = -n % n_devices
     if pad:
         batch = padded(batch, n + pad)
-    sharding = batch_sharding()
-    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(batch))
-    if traced:
-        batch = jax.lax.with_sharding_constraint(batch, sharding)
+    if _tracing(batch):  # one device: nothing to split
+        share = (n + pad) // n_devices
+        out = fn(batch) if n_devices == 1 else _device_local_chunks(fn, batch, share)
     else:
-        batch = jax.device_put(batch, sharding)
-    out = fn(batch)
-    if not traced and jax.process_count() > 1:
-        out = whole(out)
+        out = fn(jax.device_put(batch, batch_sharding()))
+        if jax.process_count() > 1:
+            out = whole(out)
     return jax.tree.map(lambda x: x[:n], out) if pad else out
 
 
@@ -213,15 +211,20 @@ def _tracing(batch) -> bool:
 
 def _device_local_chunks(fn, batch, per_device: int):
     """fn over `batch`, each device mapping it over its own share in chunks of
-    `per_device` entries. Under `shard_map` a device's loop is its own: the same loop
-    split over the devices by XLA's partitioner made reverse mode 2-6x slower (docs/
-    performance.md). check_vma=False: with the check, tracing fails on the rollout's
+    `per_device` entries (fn on the whole share where it is one chunk). Under
+    `shard_map` a device's loop is its own. The same loop split over the devices by
+    XLA's partitioner sums the cotangent of a value fn closes over (the gains) across
+    the devices at every step of reverse mode: 2-6x slower at batch 1024, 131x the
+    forward pass at batch 8 (docs/performance.md). check_vma=False: with the check,
+    tracing fails on the rollout's
     scan, whose carries start from constants (unvarying) and come out varying. Without
     it, the cotangent of a value fn closes over (the gains) is summed over the devices,
     as it must be: every output keeps the batch axis (tests/test_devices.py checks the
     gradient on three devices)."""
 
     def local(share):
+        if _size(share) == per_device:
+            return fn(share)
         chunks = jax.tree.map(lambda x: x.reshape(-1, per_device, *x.shape[1:]), share)
         out = jax.lax.map(fn, chunks)
         return jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), out)

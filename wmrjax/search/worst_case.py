@@ -158,15 +158,12 @@ def ascent_of_each(attack: Attack, space: ScenarioSpace, optimizer):
 
 
 def worst_of_each(step, optimizer, space: ScenarioSpace, params, key: Array, restarts, steps):
-    """The same search against m parameter sets (a paired comparison): from the same
-    `restarts` uniform points for every set, `steps` projected steps of
-    `ascent_of_each`'s `step`, each set's points moving up its own rollouts.
-
-    Returns:
-        (worst (m,), diverged (m,)): per parameter set, the largest value found at the
-        points visited whose rollout did not diverge (-inf if none; a NaN value is
-        skipped), and whether any diverged.
-    """
+    """(worst (m,), diverged (m,)) of the same search against m parameter sets (a paired
+    comparison): from the same `restarts` uniform points for every set, `steps`
+    projected steps of `ascent_of_each`'s `step`, each set's points moving up its own
+    rollouts. worst: per parameter set, the largest value found at the points visited
+    whose rollout did not diverge (-inf if none; a NaN value is skipped); diverged:
+    whether any diverged."""
     if restarts < 1 or steps < 1:
         raise ValueError(f"need restarts >= 1 and steps >= 1, got {restarts} and {steps}")
     m = jax.tree.leaves(params)[0].shape[0]
