@@ -172,7 +172,7 @@ def over_devices(fn, batch):
     pad = -n % n_devices
     if pad:
         batch = padded(batch, n + pad)
-    if _tracing(batch):  # one device: nothing to split
+    if _tracing(batch):  # on one device there is nothing to split
         share = (n + pad) // n_devices
         out = fn(batch) if n_devices == 1 else _device_local_chunks(fn, batch, share)
     else:
@@ -216,8 +216,8 @@ def _device_local_chunks(fn, batch, per_device: int):
     XLA's partitioner sums the cotangent of a value fn closes over (the gains) across
     the devices at every step of reverse mode: 2-6x slower at batch 1024, 131x the
     forward pass at batch 8 (docs/performance.md). check_vma=False: with the check,
-    tracing fails on the rollout's
-    scan, whose carries start from constants (unvarying) and come out varying. Without
+    tracing fails on the rollout's scan, whose carries start from constants
+    (unvarying) and come out varying. Without
     it, the cotangent of a value fn closes over (the gains) is summed over the devices,
     as it must be: every output keeps the batch axis (tests/test_devices.py checks the
     gradient on three devices)."""
