@@ -1,5 +1,6 @@
 """The batch entry points split a batch over several host devices and give the same numbers."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -126,6 +127,46 @@ def test_the_baseline_runs_in_chunks_with_its_gains_on_every_device(monkeypatch)
     chunked, whole_pass = _chunked_and_whole(monkeypatch, make, gains)
     np.testing.assert_array_equal(chunked, whole_pass)
     assert np.all(np.isfinite(chunked))
+
+
+def test_a_controller_that_copies_and_multiplies_its_parameters_has_a_reverse_gradient(
+    monkeypatch,
+):
+    """A user's controller whose law copies a parameter (zeros_like) and multiplies
+    parameters, its parameters replicated over the devices as the tuner places them, in
+    reverse mode under jit, in chunks (a shard_map): the parameters enter each device's
+    share as inputs of the shard_map, so their placement holds there (closed over, it did
+    not: a ValueError)."""
+    import jax
+    import jax.numpy as jnp
+
+    import wmrjax as w
+    from wmrjax._infra import devices
+    from wmrjax._infra.devices import replicate
+
+    monkeypatch.setattr(devices, "CPU_CHUNK", 2)
+
+    @dataclasses.dataclass(frozen=True)
+    class Damped(w.Controller):
+        def space(self):
+            return w.ParamSpace({"kd": jnp.array([[5.0], [4.0]])}, {"kd": w.Positive(0.1, 50.0)})
+
+        def __call__(self, target, pose, wheel_speed, state, params, model):
+            gain = jnp.ones(2) @ params["kd"] + jnp.zeros_like(params["kd"][0, 0])
+            torque = -gain * wheel_speed
+            return w.ControlOutput(torque, (), target.pos - pose[:2], wheel_speed)
+
+    batch = w.sample_scenarios(jax.random.PRNGKey(2), 4)
+    params = replicate(Damped().default_params())
+
+    def loss(p):
+        return w.rollout_batch(Damped(), p, batch, t_final=0.05).costs.loss.mean()
+
+    grad = jax.jit(jax.grad(loss))(params)["kd"]
+    monkeypatch.setattr(devices, "CPU_CHUNK", 10**9)
+    single = jax.grad(loss)(Damped().default_params())["kd"]  # one pass, no shard_map
+    np.testing.assert_allclose(grad, single, rtol=1e-12)
+    assert np.all(np.isfinite(grad)) and np.all(grad != 0)
 
 
 @pytest.mark.slow

@@ -147,11 +147,16 @@ def map_chunks(fn, batch, most: int, *, done=None):
     return jax.tree.map(lambda *xs: np.concatenate(xs), *parts)
 
 
-def over_devices(fn, batch):
-    """fn(batch) with the batch's leading axis split over all devices.
+def over_devices(fn, batch, shared=()):
+    """fn(batch, *shared) with the batch's leading axis split over all devices.
 
     fn must map a batch (a pytree with a common leading axis) to a pytree with
-    the same leading axis, each entry depending on its own scenario only. The
+    the same leading axis, each entry depending on its own scenario only. shared: a
+    tuple of what every entry uses whole (the parameters): every device gets all of
+    it. Pass such values here rather than closing fn over them: inside a
+    transformation a closed-over value keeps its placement on the devices, and an
+    operation that copies it (`jnp.zeros_like`, the transpose of a product in reverse
+    mode) then fails inside the `shard_map`. The
     batch is padded with copies of its last entry to a multiple of the device
     count, and the padding is cut from the result. Inside any JAX transformation each
     device runs fn on its own share (`jax.shard_map`); outside, it moves the batch onto
@@ -166,23 +171,25 @@ def over_devices(fn, batch):
     n_devices = len(jax.devices())
     n = _size(batch)
     if n < n_devices:
-        return fn(batch)
+        return fn(batch, *shared)
     if jax.default_backend() == "cpu" and n > CPU_CHUNK * n_devices:
-        return _in_chunks(fn, batch, CPU_CHUNK * n_devices)
+        return _in_chunks(fn, batch, CPU_CHUNK * n_devices, shared)
     pad = -n % n_devices
     if pad:
         batch = padded(batch, n + pad)
     if _tracing(batch):  # on one device there is nothing to split
         share = (n + pad) // n_devices
-        out = fn(batch) if n_devices == 1 else _device_local_chunks(fn, batch, share)
+        out = (
+            fn(batch, *shared) if n_devices == 1 else _device_local_chunks(fn, batch, share, shared)
+        )
     else:
-        out = fn(jax.device_put(batch, batch_sharding()))
+        out = fn(jax.device_put(batch, batch_sharding()), *shared)
         if jax.process_count() > 1:
             out = whole(out)
     return jax.tree.map(lambda x: x[:n], out) if pad else out
 
 
-def _in_chunks(fn, batch, most: int):
+def _in_chunks(fn, batch, most: int, shared):
     """`over_devices`' fn(batch) in equal chunks of at most `most` entries (a multiple of
     the device count), each split over all devices."""
     n, n_devices = _size(batch), len(jax.devices())
@@ -191,10 +198,12 @@ def _in_chunks(fn, batch, most: int):
     count = -(-n // size)
     batch = padded(batch, count * size)
     if _tracing(batch):
-        out = _device_local_chunks(fn, batch, size // n_devices)
+        out = _device_local_chunks(fn, batch, size // n_devices, shared)
     else:
         parts = [
-            over_devices(fn, jax.tree.map(lambda x, i=i: x[i * size : (i + 1) * size], batch))
+            over_devices(
+                fn, jax.tree.map(lambda x, i=i: x[i * size : (i + 1) * size], batch), shared
+            )
             for i in range(count)
         ]
         out = jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
@@ -209,25 +218,29 @@ def _tracing(batch) -> bool:
     return traced or not jax._src.core.trace_state_clean()
 
 
-def _device_local_chunks(fn, batch, per_device: int):
-    """fn over `batch`, each device mapping it over its own share in chunks of
-    `per_device` entries (fn on the whole share where it is one chunk). Under
+def _device_local_chunks(fn, batch, per_device: int, shared):
+    """fn(·, *shared) over `batch`, each device mapping it over its own share in chunks of
+    `per_device` entries (fn on the whole share where it is one chunk), `shared` an input
+    of the `shard_map` that every device gets whole. Under
     `shard_map` a device's loop is its own. The same loop split over the devices by
     XLA's partitioner sums the cotangent of a value fn closes over (the gains) across
     the devices at every step of reverse mode: 2-6x slower at batch 1024, 131x the
     forward pass at batch 8 (docs/performance.md). check_vma=False: with the check,
     tracing fails on the rollout's scan, whose carries start from constants
     (unvarying) and come out varying. Without
-    it, the cotangent of a value fn closes over (the gains) is summed over the devices,
-    as it must be: every output keeps the batch axis (tests/test_devices.py checks the
+    it, the cotangent of `shared` (the gains) is summed over the devices, as it must
+    be: every output keeps the batch axis (tests/test_devices.py checks the
     gradient on three devices)."""
 
-    def local(share):
+    def local(share, shared):
         if _size(share) == per_device:
-            return fn(share)
+            return fn(share, *shared)
         chunks = jax.tree.map(lambda x: x.reshape(-1, per_device, *x.shape[1:]), share)
-        out = jax.lax.map(fn, chunks)
+        out = jax.lax.map(lambda chunk: fn(chunk, *shared), chunks)
         return jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), out)
 
     spec = PartitionSpec(BATCH_AXIS)
-    return jax.shard_map(local, mesh=_mesh(), in_specs=spec, out_specs=spec, check_vma=False)(batch)
+    in_specs = (spec, PartitionSpec())
+    return jax.shard_map(local, mesh=_mesh(), in_specs=in_specs, out_specs=spec, check_vma=False)(
+        batch, tuple(shared)
+    )

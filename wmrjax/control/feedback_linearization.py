@@ -40,9 +40,7 @@ class FeedbackLinearization(PaperController):
         model: RobotParams,
     ) -> ControlOutput:
         """τ = M̂(v̇_c - K s) + B̂(v) v on the outer law without χ̂."""
-        # not zeros_like: that would carry the gains' placement on the devices (replicated)
-        # into the batch's shard_map, where it does not hold
-        zero = jnp.zeros(jnp.shape(params.kappa), jnp.result_type(params.kappa))
+        zero = jnp.zeros_like(params.kappa)
         pose_heading = heading(pose[2], params.kappa)
         v_c, v_c_dot, e = velocity_command_and_rate(
             target,

@@ -446,4 +446,6 @@ def rollout_batch(
         "rollout_batch", controller, params, scenarios, settings, save, options, batch_ndim=1
     )
     one = functools.partial(rollout, controller, settings=settings, save=save)
-    return over_devices(lambda batch: jax.vmap(one, in_axes=(None, 0))(params, batch), scenarios)
+    return over_devices(
+        lambda batch, params: jax.vmap(one, in_axes=(None, 0))(params, batch), scenarios, (params,)
+    )
