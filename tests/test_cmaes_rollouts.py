@@ -4,7 +4,7 @@ population's loss runs (population × training batch), and no others."""
 import jax
 import numpy as np
 
-import tuning.cmaes
+import tuning.objective
 import wmrjax as w
 from tuning.cmaes import cmaes_method
 from tuning.harness import run
@@ -21,7 +21,7 @@ def test_cmaes_counts_the_rollouts_it_runs(tmp_path, monkeypatch):
         jax.debug.callback(lambda diverged: ran.append(np.size(diverged)), costs.diverged)
         return loss, (terms, costs)
 
-    monkeypatch.setattr(tuning.cmaes, "batch_loss", counted)
+    monkeypatch.setattr(tuning.objective, "batch_loss", counted)  # what the population runs
     space, settings = w.gain_space(), w.Settings(dt=1e-3, t_final=0.5)
     objective = Objective(w.Robust(), settings, Weights(), Floors(), space)
     scenarios = w.sample_scenarios(jax.random.PRNGKey(0), BATCH)

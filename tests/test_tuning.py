@@ -568,7 +568,8 @@ OLD_CONFIG_JSON = {
 # settings added after OLD_CONFIG_JSON was written, at their defaults
 ADDED_SINCE = {
     **{"adversary_cost_rate": 0.02, "adversary_check_restarts": 4},
-    "adversary_check_steps": 40,
+    **{"adversary_check_steps": 40, "time_budget": None, "optuna_sampler": "tpe"},
+    **{"optuna_steps": 30, "optuna_trials": 4},
 }
 
 
@@ -616,6 +617,7 @@ OFF_DEFAULT = {
     **{"saturation": "smooth", "plant": "lagrangian", "fixed_batch": True, "grad_mode": "rev"},
     **{"init_gains": "g.json", "bounds": False, "eval_every": 3, "checkpoint_every": 0},
     **{"cmaes_generations": 4, "cmaes_sigma": 0.5, "cmaes_popsize": 6, "float32": True},
+    **{"optuna_sampler": "gp", "optuna_steps": 5, "optuna_trials": 3, "time_budget": 30.0},
     **{"plots": False, "out": "dir"},
 }
 NEEDS = {

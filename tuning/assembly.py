@@ -1,7 +1,10 @@
 """What a config builds: the objective of a run, and the tuners it asks for (the gradient
-tuner, with the slip adversary of --robust adversarial, and CMA-ES)."""
+tuner, with the slip adversary of --robust adversarial, CMA-ES, Optuna)."""
+
+from pathlib import Path
 
 from tuning.adversary import slip_adversary, starting_points
+from tuning.bayesian import optuna_method
 from tuning.cmaes import cmaes_method
 from tuning.config import OBJECT, TuneConfig
 from tuning.gradient import gradient_method
@@ -86,6 +89,16 @@ def methods(
         box=box,
         seed=config.data.seed,
     )
+    if config.method == "optuna":
+        optuna = optuna_method(
+            objective,
+            sampler=config.optuna.sampler,
+            trials=config.optuna.trials,
+            box=box,
+            seed=config.data.seed,
+            out=Path(config.output.out),
+        )
+        return [(optuna, config.optuna.steps)]
     iterations = {"gradient": optimizer.iterations, "cmaes": config.cmaes.generations}
     chosen = ["gradient", "cmaes"] if config.method == "both" else [config.method]
     return [(m, iterations[m.name]) for m in (gradient, cmaes) if m.name in chosen]

@@ -28,7 +28,8 @@ exit status (every wmrjax command):
   1  an unexpected error
   2  a usage error: a bad option or input, found before anything ran; nothing written
   3  tuning.optimize: the tuner ended worse than it started on the held-out loss and
-     returned a fallback (the best evaluated iterate, or the initial gains); with
+     returned a fallback (the best evaluated iterate, or the initial gains), or it
+     returned the initial gains unchanged (nothing it tried scored below them); with
      --robust adversarial: no evaluated iterate met its criterion, the initial gains
   4  tuning.identify: a failed identification (the fit does not explain its log);
      identified.json is written, marked failed

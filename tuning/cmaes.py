@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tuning.objective import Objective, batch_loss
+from tuning.objective import Objective, candidates_loss
 from tuning.tuner import Method, StepInfo
 
 
@@ -21,14 +21,7 @@ def cmaes_method(
 
     box: (low, high) of θ (`ParamSpace.box`), cma's bounds; None: unbounded.
     """
-
-    @jax.jit
-    def population_loss(thetas, batch):
-        def loss(theta):
-            return batch_loss(theta, batch.scenarios, batch.reference, objective)
-
-        losses, (_, costs) = jax.vmap(loss)(thetas)
-        return losses, jnp.sum(costs.diverged, axis=1)
+    population_loss = candidates_loss(objective)
 
     def init(theta0):
         options = {"seed": seed + 1, "verbose": -9}  # cma treats seed 0 as "random"

@@ -2,7 +2,8 @@
 
 `TuneConfig` is what `tuning.run.tune` takes: the run's own settings (controller,
 tuner, horizon, cost windows, torque limit) and one frozen sub-config per part of the
-run: `optimizer` (the gradient tuner), `cmaes`, `adversary` (--robust adversarial),
+run: `optimizer` (the gradient tuner), `cmaes`, `optuna` (--method optuna), `adversary`
+(--robust adversarial),
 `weights` (the objective's), `data` (scenarios, pools, held-out sets, seeds) and
 `output` (the files). Every setting also has one flat name: its key in config.json
 and its option's name ("batch_size" is `data.batch_size`, `--batch-size`;
@@ -29,7 +30,8 @@ from wmrjax.sim.settings import Settings
 
 VERSION = 2  # of config.json; 1: the files from before it had one
 OBJECT = "object:"  # config.json's prefix of an object given to tune() that has no name
-METHODS = ("gradient", "cmaes", "both")
+METHODS = ("gradient", "cmaes", "optuna", "both")
+SAMPLERS = ("tpe", "cmaes", "gp")
 ROBUST = ("none", "adversarial")
 
 # the values of the settings left None, without and with a torque limit (by flat name)
@@ -110,6 +112,31 @@ class CMAESConfig:
         None,
         "CMA-ES population",
         default_text="cma's, 4 + 3 ln n for n parameters: 10 for the 8 gains",
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class OptunaConfig:
+    """Bayesian optimisation and Optuna's other samplers (`tuning.bayesian`, --method optuna)."""
+
+    PREFIX: ClassVar[str] = "optuna_"
+
+    sampler: str = option(
+        "tpe",
+        "--method optuna: Optuna's sampler: tpe (tree-structured Parzen estimator, with the "
+        "constant liar for its parallel trials), cmaes (Optuna's CMA-ES, with its own start: "
+        "the box's centre) or gp (Gaussian-process BO with log expected "
+        "improvement; needs PyTorch: pip install -e '.[optuna-gp]')",
+        flag="--sampler",
+        choices=SAMPLERS,
+    )
+    steps: int = option(
+        30, "--method optuna: iterations, each asking --optuna-trials trials of the sampler"
+    )
+    trials: int = option(
+        4,
+        "--method optuna: trials per iteration, asked together and scored in one batched "
+        "call on that iteration's training batch",
     )
 
 
@@ -256,7 +283,7 @@ class TuneConfig:
     """Every setting of a tuning run (config.json); see `python -m tuning.optimize --help`.
 
     The run's own settings are fields here, the others are in the sub-configs
-    `optimizer`, `cmaes`, `adversary`, `weights`, `data` and `output`.
+    `optimizer`, `cmaes`, `optuna`, `adversary`, `weights`, `data` and `output`.
     """
 
     controller: str = option(
@@ -267,7 +294,10 @@ class TuneConfig:
         metavar="NAME|FILE.py:CLASS",
     )
     method: str = option(
-        "gradient", "tuner: optax gradient descent, CMA-ES, or both compared", choices=METHODS
+        "gradient",
+        "tuner: optax gradient descent, CMA-ES, Optuna (--sampler: Bayesian optimisation "
+        "and others; pip install -e '.[optuna]'), or both gradient and CMA-ES compared",
+        choices=METHODS,
     )
     robust: str = option(
         "none",
@@ -335,6 +365,14 @@ class TuneConfig:
         flag="--no-bounds",
     )
     eval_every: int = option(5, "held-out evaluation every k iterations")
+    time_budget: float | None = option(
+        None,
+        "s; each tuner stops after the iteration during which its tuning time passes this "
+        "(history.csv's elapsed_s less eval_s, the held-out evaluations'; compilation "
+        "included), and its gains are then evaluated as at a last iteration",
+        default_text="none: every iteration",
+        metavar="S",
+    )
     float32: bool = option(False, "run in float32 instead of float64")
     compile_cache: bool = option(
         True, "compiled code kept on disk (wmrjax._infra.compile_cache)", cli=False
@@ -342,6 +380,7 @@ class TuneConfig:
     version: int = option(VERSION, "the version of this format", cli=False)
     optimizer: OptimizerConfig = OptimizerConfig()
     cmaes: CMAESConfig = CMAESConfig()
+    optuna: OptunaConfig = OptunaConfig()
     adversary: AdversaryConfig = AdversaryConfig()
     weights: WeightsConfig = WeightsConfig()
     data: DataConfig = DataConfig()
@@ -409,8 +448,9 @@ KEYS = (
     *("error_start", "settle", "barrier_width", "ranges", "scenario"),
     *("accept_failed_identification", "scenario_spread", "export", "ros_node", "t_final", "dt"),
     *("torque_limit", "adaptation", "kinematic_law", "saturation", "plant", "fixed_batch"),
-    *("grad_mode", "init_gains", "bounds", "eval_every", "checkpoint_every"),
-    *("cmaes_generations", "cmaes_sigma", "cmaes_popsize", "float32", "plots"),
+    *("grad_mode", "init_gains", "bounds", "eval_every", "time_budget", "checkpoint_every"),
+    *("cmaes_generations", "cmaes_sigma", "cmaes_popsize"),
+    *("optuna_sampler", "optuna_steps", "optuna_trials", "float32", "plots"),
     *("compile_cache", "out", "version"),
 )
 
@@ -455,6 +495,8 @@ POSITIVE = (
     "adversary_step_size",
     "adversary_check_restarts",
     "adversary_check_steps",
+    "optuna_steps",
+    "optuna_trials",
 )
 NONNEGATIVE = (
     "heldout_size",
@@ -489,6 +531,12 @@ def _problem(config: "TuneConfig") -> str | None:
             return f"--export takes a comma-separated list of {list(FORMATS)}, got {unknown}"
     if data.accept_failed_identification and data.scenario is None:
         return "--accept-failed-identification needs --scenario"
+    if config.time_budget is not None and not (
+        math.isfinite(config.time_budget) and config.time_budget > 0
+    ):
+        return f"--time-budget must be finite and > 0 s, got {config.time_budget}"
+    if config.method == "optuna" and not config.bounds:
+        return "--method optuna samples the parameters' box: not with --no-bounds"
     if config.robust == "adversarial" and config.method != "gradient":
         return f"--robust adversarial needs --method gradient, got --method {config.method}"
     for name in (

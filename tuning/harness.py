@@ -36,14 +36,14 @@ class Run(NamedTuple):
 
 def _legend_columns() -> tuple[str, ...]:
     """The history's own columns, besides the parameters' and the evaluation's."""
-    return (*StepInfo._fields, "iteration", "elapsed_s", "heldout_loss")
+    return (*StepInfo._fields, "iteration", "elapsed_s", "eval_s", "heldout_loss")
 
 
 def _legend(method: str) -> str:
     """What the columns of `_progress` mean, printed once before the first line."""
     loss = (
         "its best candidate's objective on this generation's training batch"
-        if method == "cmaes"
+        if method in ("cmaes", "optuna")
         else "objective on this step's training batch, |g| = its gradient norm before "
         "clipping, skip = updates skipped so far for a non-finite gradient"
     )
@@ -52,7 +52,8 @@ def _legend(method: str) -> str:
         "the initial gains); heldout = the held-out objective of the gains shown, every "
         "--eval-every; div = training scenarios that diverged; then the gains the method "
         "would return now (the gradient tuner: the running mean of its iterates once "
-        "averaging starts), the time since the start and the time left at this pace"
+        "averaging starts; Optuna: its best trial so far), the time since the start and "
+        "the time left at this pace"
     )
 
 
@@ -79,14 +80,19 @@ def run(
     checkpoint_every: int,
     out_dir: Path,
     resume: bool = False,
+    time_budget: float | None = None,
     log: Callable[[str], None] = print,
 ) -> Run:
     """Run `iterations` steps of `method`; returns its final theta, the history rows,
     the `Best` evaluated iterate and all of them (a `Run`).
 
     space: the parameters' space; the rows have a column per entry (`ParamSpace.columns`).
-    Row 0 is the evaluation of theta0. With `resume`, the latest checkpoint of
-    this method in out_dir is restored and the run continues where it stopped.
+    Row 0 is the evaluation of theta0. Each row's elapsed_s is the time since the
+    start (s), eval_s the part of it spent on held-out evaluations. time_budget (s): stop
+    after the iteration during which the tuning time, elapsed_s - eval_s, passes it; that
+    iteration is evaluated and checkpointed as a last one is. With `resume`, the latest
+    checkpoint of this method in out_dir is restored and the run continues where it
+    stopped.
     """
     reserved = set(_legend_columns()) & set(space.names())
     if reserved:
@@ -109,32 +115,48 @@ def run(
             "diverged": 0,
             "rollouts": 0,
             "elapsed_s": 0.0,
+            "eval_s": 0.0,
         }
         history = [{**first, **space.columns(theta0), **_scalars(evaluate(theta0))}]
         best = Best(0, theta0, history[0]["heldout_loss"])
         archive = [best]
     log(_legend(method.name))
     elapsed0 = history[-1]["elapsed_s"]
+    eval_s = history[-1].get("eval_s", 0.0)  # a checkpoint from before the column: 0
     rollouts = history[-1]["rollouts"]
+    if time_budget is not None and elapsed0 - eval_s >= time_budget:
+        iterations = start  # resumed after its budget was spent: nothing left to run
     clock = time.perf_counter()
     for it in range(start, iterations):
         state, info = method.step(state, train_batch(it))
         rollouts += info.rollouts
         theta = method.params(state)
         row = {"iteration": it + 1, **info._asdict(), "rollouts": rollouts}
-        if (it + 1) % eval_every == 0 or it + 1 == iterations:
+        tuning_s = elapsed0 + time.perf_counter() - clock - eval_s
+        last = it + 1 == iterations or (time_budget is not None and tuning_s >= time_budget)
+        if (it + 1) % eval_every == 0 or last:
+            evaluated = time.perf_counter()
             row.update(_scalars(evaluate(theta)))
+            eval_s += time.perf_counter() - evaluated
             archive.append(Best(it + 1, theta, row["heldout_loss"]))
             if row["heldout_loss"] < best.heldout_loss:
                 best = archive[-1]
         row["elapsed_s"] = elapsed0 + time.perf_counter() - clock
+        row["eval_s"] = eval_s
         row.update(space.columns(theta))
         history.append(row)
         pace = (time.perf_counter() - clock) / (it + 1 - start)  # s per iteration, this run
-        log(_progress(method.name, row, space.names(), pace * (iterations - it - 1)))
-        if checkpoint_every and ((it + 1) % checkpoint_every == 0 or it + 1 == iterations):
+        left = pace * (iterations - it - 1)
+        if time_budget is not None:
+            left = min(left, max(0.0, time_budget - tuning_s))
+        log(_progress(method.name, row, space.names(), left))
+        if checkpoint_every and ((it + 1) % checkpoint_every == 0 or last):
             saved = {"state": state, "iteration": it + 1, "history": history}
             _save(path, {**saved, "best": best, "archive": archive})
+        if last:
+            if it + 1 < iterations:
+                log(f"[{method.name}] stopped at iteration {it + 1}: --time-budget {time_budget} s")
+            break
     return Run(method.params(state), history, best, archive)
 
 

@@ -255,3 +255,19 @@ def batch_loss(theta: Array, scenarios: Scenario, reference: Costs, objective: O
     costs = batch_costs(params, scenarios, objective.controller, objective.settings)
     loss, terms = objective_value(costs, reference, objective)
     return loss, (terms, costs)
+
+
+def candidates_loss(objective: Objective):
+    """A jitted (thetas (k, size), batch) -> (losses (k,), diverged scenarios (k,)): every
+    candidate's `batch_loss` on one `Batch`, in one call vmapped over the candidates (the
+    black-box tuners' population, `tuning.cmaes`, `tuning.bayesian`)."""
+
+    @jax.jit
+    def losses(thetas, batch: Batch):
+        def loss(theta):
+            return batch_loss(theta, batch.scenarios, batch.reference, objective)
+
+        values, (_, costs) = jax.vmap(loss)(thetas)
+        return values, jnp.sum(costs.diverged, axis=1)
+
+    return losses

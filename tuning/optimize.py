@@ -65,6 +65,8 @@ files written to --out:
                            controller model tuned with in the header; written after
                            result.json and history.csv, as the plots are
   checkpoint_<method>.pkl  the optimiser state, every --checkpoint-every iterations
+  optuna_study.db          with --method optuna: its Optuna study, in SQLite (study "wmrjax":
+                           optuna.load_study, optuna-dashboard), which --resume continues
   loss_curves.png, paper_tracking_<method>.png, metric_changes_<method>.png   unless --no-plots
 
 the gains returned (gains.json; "final_gains" in result.json): each tuner's final
@@ -288,10 +290,11 @@ def main(argv=None, controller=None) -> dict:
 
 def exit_status(result: dict) -> int:
     """The exit status of a run (tuning.cli): AFTER_RUN_FAILED when an export or plot
-    failed, else FALLBACK when a tuner ended worse than it started, else DONE."""
+    failed, else FALLBACK when a tuner ended worse than it started or returned the
+    initial gains unchanged, else DONE."""
     if result.get("after_run_failures"):
         return AFTER_RUN_FAILED
-    return FALLBACK if result["worse_than_start"] else DONE
+    return FALLBACK if result["worse_than_start"] or result.get("unchanged") else DONE
 
 
 if __name__ == "__main__":

@@ -11,7 +11,9 @@ holds it: the names of the controller, plant and saturation that ran, so that
 import dataclasses
 
 import jax
+import numpy as np
 
+from tuning.bayesian import missing
 from tuning.config import OBJECT, TuneConfig, flag
 from wmrjax._infra.named import Named
 from wmrjax._infra.validation import check_component
@@ -108,10 +110,12 @@ def preflight(config: TuneConfig, controller: Controller, params0) -> None:
     """Raise ValueError naming the first setting of config that cannot run with
     controller from params0 (a config whose presets are not yet applied): the
     controller itself (`check_controller`), its settings, params0, the export of
-    parameters of params0's shape (node name and values), and --scenario's
-    identification."""
+    parameters of params0's shape (node name and values), --scenario's
+    identification, and what --method optuna needs (its packages, a finite box)."""
     check_controller(controller, params0)
     check_applies(config, controller)
+    if config.method == "optuna":
+        check_optuna(config, controller.space())
     output, data = config.output, config.data
     if output.export:
         try:
@@ -125,6 +129,21 @@ def preflight(config: TuneConfig, controller: Controller, params0) -> None:
             load_identified(data.scenario, accept_failed=data.accept_failed_identification)
         except (OSError, ValueError) as exc:
             raise ValueError(f"--scenario {data.scenario}: {exc}") from None
+
+
+def check_optuna(config: TuneConfig, space: ParamSpace) -> None:
+    """--method optuna's sampler must be installed, and every parameter bounded."""
+    problem = missing(config.optuna.sampler)
+    if problem:
+        raise ValueError(problem)
+    low, high = space.box()
+    finite = np.isfinite(low) & np.isfinite(high)
+    unbounded = [name for name, ok in zip(space.names(), finite, strict=True) if not ok]
+    if unbounded:
+        raise ValueError(
+            f"--method optuna samples within the parameters' bounds: {unbounded} have none "
+            "(give them bounds in the controller's space())"
+        )
 
 
 def accepted_failure(config: TuneConfig) -> list[str]:

@@ -61,6 +61,7 @@ RUN_FILES = (  # what a run writes into its directory (tuning.cli.output_dir's -
     "gains_ros2.yaml",
     "checkpoint_*.pkl",
     "checkpoint_*.tmp",
+    "optuna_study.db",
     "loss_curves.png",
     "paper_tracking_*.png",
     "metric_changes_*.png",
@@ -164,6 +165,7 @@ def tune(
             checkpoint_every=config.output.checkpoint_every,
             out_dir=out,
             resume=resume,
+            time_budget=config.time_budget,
             log=(lambda line: None) if quiet else print,
         )
         histories[method.name], finals[method.name], bests[method.name] = history, theta, best
@@ -180,6 +182,9 @@ def tune(
         else:
             selection = select(final_eval["heldout_loss"], before["heldout_loss"], bests[name])
             theta = bests[name].theta if selection["fallback"] else final
+            selection["unchanged"] = not selection["fallback"] and np.array_equal(
+                np.asarray(theta), np.asarray(theta0)
+            )
         if selection["fallback"]:
             final_report = compare(names, before["per_scenario"], final_eval["per_scenario"])
             selection["final_gains"] = space.to_dict(space.to_params(final))
@@ -226,6 +231,7 @@ def tune(
 
     result = {
         "worse_than_start": any(r["selection"]["fallback"] for r in results.values()),
+        "unchanged": any(r["selection"].get("unchanged", False) for r in results.values()),
         "warnings": warnings,
         "after_run_failures": [],
         "controller": repr(controller),

@@ -1,0 +1,216 @@
+"""--method optuna (`tuning.bayesian`): the trials it scores and counts, the study it keeps in
+its SQLite file, resuming it, what it needs, and the time budget every tuner shares."""
+
+import importlib.util
+import json
+import pickle
+import time
+
+import jax
+import numpy as np
+import pytest
+from helpers import flat
+
+import tuning.objective
+import wmrjax as w
+from tuning import bayesian, optimize
+from tuning.bayesian import STUDY_NAME, optuna_method, storage_url
+from tuning.config import TuneConfig
+from tuning.harness import CHECKPOINT, run
+from tuning.objective import Batch, Floors, Objective, Weights, batch_costs, batch_loss
+from tuning.preflight import check_optuna
+from tuning.tuner import Method, StepInfo
+
+optuna = pytest.importorskip("optuna")
+
+TRIALS, STEPS, BATCH = 3, 4, 2
+
+
+def _objective():
+    space, settings = w.gain_space(), w.Settings(dt=1e-3, t_final=0.3)
+    return Objective(w.Robust(), settings, Weights(), Floors(), space)
+
+
+def _batch(objective):
+    scenarios = w.sample_scenarios(jax.random.PRNGKey(0), BATCH)
+    settings = objective.settings
+    return Batch(scenarios, batch_costs(w.Gains.paper(), scenarios, w.Robust(), settings))
+
+
+def _run(method, objective, out_dir, steps=STEPS, resume=False):
+    batch = _batch(objective)
+    return run(
+        method,
+        objective.space.to_vector(w.Gains.paper()),
+        space=objective.space,
+        iterations=steps,
+        train_batch=lambda it: batch,
+        evaluate=lambda theta: {"heldout_loss": float(np.sum(np.square(theta)))},
+        eval_every=2,
+        checkpoint_every=1,
+        out_dir=out_dir,
+        resume=resume,
+        log=lambda line: None,
+    )
+
+
+def _method(objective, out_dir, sampler="tpe"):
+    space = objective.space
+    return optuna_method(
+        objective, sampler=sampler, trials=TRIALS, box=space.box(), seed=0, out=out_dir
+    )
+
+
+def test_optuna_scores_counts_and_keeps_its_trials_and_returns_the_best(tmp_path, monkeypatch):
+    ran = []  # scenario-rollouts, counted by the compiled program as it runs them
+
+    def counted(theta, scenarios, reference, objective):
+        loss, (terms, costs) = batch_loss(theta, scenarios, reference, objective)
+        jax.debug.callback(lambda diverged: ran.append(np.size(diverged)), costs.diverged)
+        return loss, (terms, costs)
+
+    monkeypatch.setattr(tuning.objective, "batch_loss", counted)
+    objective = _objective()
+    result = _run(_method(objective, tmp_path), objective, tmp_path)
+    counts = [row["rollouts"] for row in result.history]
+    assert counts == [s * TRIALS * BATCH for s in range(STEPS + 1)]
+    assert sum(ran) == counts[-1]  # as many as it ran
+
+    study = optuna.load_study(study_name=STUDY_NAME, storage=storage_url(tmp_path))
+    assert len(study.trials) == STEPS * TRIALS
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
+    space = objective.space
+    theta0 = np.asarray(space.to_vector(w.Gains.paper()))
+    first = np.array([study.trials[0].params[n] for n in space.names()])
+    np.testing.assert_allclose(first, theta0, rtol=1e-15)  # it starts where the others do
+    low, high = space.box()
+    for trial in study.trials:
+        values = np.array([trial.params[n] for n in space.names()])
+        assert np.all(values >= low) and np.all(values <= high)
+    best = np.array([study.best_trial.params[n] for n in space.names()])
+    np.testing.assert_array_equal(np.asarray(result.theta), best)
+    losses = [row["loss"] for row in result.history[1:]]
+    assert min(losses) == study.best_value  # each row: the best of its step's trials
+
+
+def test_optuna_resumes_its_study_and_fails_what_a_stop_left_running(tmp_path):
+    objective = _objective()
+    _run(_method(objective, tmp_path), objective, tmp_path, steps=2)
+    stale = optuna.load_study(study_name=STUDY_NAME, storage=storage_url(tmp_path)).ask()
+    resumed = _run(_method(objective, tmp_path), objective, tmp_path, steps=STEPS, resume=True)
+    assert [row["iteration"] for row in resumed.history] == list(range(STEPS + 1))
+    assert resumed.history[-1]["rollouts"] == STEPS * TRIALS * BATCH
+    study = optuna.load_study(study_name=STUDY_NAME, storage=storage_url(tmp_path))
+    states = [t.state for t in study.trials]
+    assert states.count(optuna.trial.TrialState.COMPLETE) == STEPS * TRIALS
+    assert study.trials[stale.number].state == optuna.trial.TrialState.FAIL
+
+
+@pytest.mark.parametrize("sampler", ["cmaes", "gp"])
+def test_optunas_other_samplers_tune(tmp_path, sampler):
+    needs = {"cmaes": "cmaes", "gp": "torch"}[sampler]
+    pytest.importorskip(needs)
+    objective = _objective()
+    result = _run(_method(objective, tmp_path, sampler), objective, tmp_path, steps=2)
+    assert result.history[-1]["rollouts"] == 2 * TRIALS * BATCH
+    study = optuna.load_study(study_name=STUDY_NAME, storage=storage_url(tmp_path))
+    assert len(study.trials) == 2 * TRIALS
+
+
+def test_a_sampler_whose_package_is_missing_is_refused_up_front(monkeypatch):
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        bayesian.importlib.util, "find_spec", lambda name: None if name == "torch" else real(name)
+    )
+    config = TuneConfig.of(method="optuna", optuna_sampler="gp")
+    with pytest.raises(
+        ValueError, match=r"needs torch: python -m pip install -e '\.\[optuna-gp\]'"
+    ):
+        check_optuna(config, w.gain_space())
+    check_optuna(config.replace(optuna_sampler="tpe"), w.gain_space())  # TPE needs no torch
+
+
+def test_optuna_needs_a_box_for_every_parameter():
+    with pytest.raises(SystemExit):
+        optimize.parse_args(["--method", "optuna", "--no-bounds"])
+    with pytest.raises(ValueError, match="--method optuna samples the parameters' box"):
+        TuneConfig.of(method="optuna", bounds=False).checked()
+    space = w.ParamSpace({"k": np.array(1.0)}, {"k": w.Real()})
+    with pytest.raises(ValueError, match=r"\['k'\] have none"):
+        check_optuna(TuneConfig.of(method="optuna"), space)
+
+
+def _sleeper(seconds: float) -> Method:
+    """A method whose every step takes `seconds` and counts one rollout."""
+
+    def step(state, batch):
+        time.sleep(seconds)
+        return state + 1, StepInfo(0.0, float("nan"), 0, 0, 1)
+
+    return Method("sleeper", lambda theta0: 0, step, lambda state: np.zeros(1) + state)
+
+
+def _sleep_run(tmp_path, *, budget, resume=False):
+    evaluations = []
+
+    def evaluate(theta):
+        evaluations.append(float(theta[0]))
+        time.sleep(0.05)  # held-out time: not the tuner's
+        return {"heldout_loss": 1.0 / (1.0 + float(theta[0]))}
+
+    result = run(
+        _sleeper(0.02),
+        np.zeros(1),
+        space=w.ParamSpace({"x": np.zeros(1)}, {"x": w.Real()}),
+        iterations=1000,
+        train_batch=lambda it: None,
+        evaluate=evaluate,
+        eval_every=3,
+        checkpoint_every=100,
+        out_dir=tmp_path,
+        resume=resume,
+        time_budget=budget,
+        log=lambda line: None,
+    )
+    return result, evaluations
+
+
+def test_the_time_budget_stops_a_tuner_and_evaluates_where_it_stopped(tmp_path):
+    result, evaluations = _sleep_run(tmp_path, budget=0.2)
+    last, before = result.history[-1], result.history[-2]
+    assert last["iteration"] <= 10  # at least 0.02 s a step: 0.2 s of tuning within 10 steps
+    assert last["elapsed_s"] - last["eval_s"] >= 0.2 > before["elapsed_s"] - before["eval_s"]
+    assert last["eval_s"] >= 0.05 * (len(evaluations) - 1)  # every evaluation counted apart
+    assert "heldout_loss" in last and result.archive[-1].iteration == last["iteration"]
+    with open(tmp_path / CHECKPOINT.format("sleeper"), "rb") as f:
+        assert pickle.load(f)["iteration"] == last["iteration"]  # checkpointed where it stopped
+    again, _ = _sleep_run(tmp_path, budget=0.2, resume=True)
+    rows = [(r["iteration"], r["elapsed_s"]) for r in again.history]  # NaN != NaN: not ==
+    assert rows == [(r["iteration"], r["elapsed_s"]) for r in result.history]  # nothing more
+
+
+def test_time_budget_is_a_setting_of_the_command_line():
+    config = optimize.parse_args(["--time-budget", "12.5"])
+    assert config.time_budget == 12.5 and config.to_dict()["time_budget"] == 12.5
+    with pytest.raises(SystemExit):
+        optimize.parse_args(["--time-budget", "0"])
+
+
+TINY = [
+    *("--method", "optuna", "--batch-size", "2", "--pool-size", "2", "--heldout-size", "1"),
+    *("--t-final", "1.0", "--error-start", "0.5", "--eval-every", "1", "--no-plots"),
+]
+
+
+def test_the_command_line_warns_when_optuna_returns_the_initial_gains_and_resumes(tmp_path):
+    out = tmp_path / "run"
+    argv = [*TINY, "--optuna-steps", "1", "--optuna-trials", "1", "--out", str(out)]
+    result = optimize.main(argv)  # one trial: the initial gains, so nothing beat them
+    assert result["unchanged"] and optimize.exit_status(result) == 3
+    assert any("returns the initial gains unchanged" in line for line in result["warnings"])
+    np.testing.assert_allclose(flat(w.Gains.load(out / "gains.json")), flat(w.Gains.paper()))
+    config = json.loads((out / "config.json").read_text())
+    (out / "config.json").write_text(json.dumps({**config, "optuna_steps": 3}))
+    again = optimize.main(["--resume", "--out", str(out)])
+    study = optuna.load_study(study_name=STUDY_NAME, storage=storage_url(out))
+    assert len(study.trials) == 3 and again["methods"]["optuna"]["rollouts"] == 3 * 1 * 2
