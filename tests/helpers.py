@@ -1,5 +1,6 @@
 """What the tests repeat, written once: pytrees compared leaf by leaf, central differences,
-the independent reference solution (scipy's DOP853), a command line's exit status, its
+the independent reference solution (scipy's DOP853), the rollouts a tuner's loss runs, a
+command line's exit status, its
 files (an output directory filled beforehand, a gains file, JSON results), scenarios (the
 paper's with a part changed, the logs' robot), and Python subprocesses that choose their
 own devices."""
@@ -112,6 +113,23 @@ def dop853(controller, params, scenario, settings, event=None):
     )
     assert solution.success, solution.message
     return solution, lambda y: unravel(jnp.asarray(y))
+
+
+def count_rollouts(monkeypatch) -> list[int]:
+    """Count the scenario-rollouts that `tuning.objective.batch_loss` runs, as the compiled
+    program runs them (a black-box tuner's population calls it): each call appends its
+    batch size to the list returned."""
+    import tuning.objective
+
+    ran, loss_of = [], tuning.objective.batch_loss
+
+    def counted(theta, scenarios, reference, objective):
+        loss, (terms, costs) = loss_of(theta, scenarios, reference, objective)
+        jax.debug.callback(lambda diverged: ran.append(np.size(diverged)), costs.diverged)
+        return loss, (terms, costs)
+
+    monkeypatch.setattr(tuning.objective, "batch_loss", counted)
+    return ran
 
 
 def exit_status(main, argv) -> int:

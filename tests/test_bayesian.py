@@ -9,15 +9,14 @@ import time
 import jax
 import numpy as np
 import pytest
-from helpers import flat
+from helpers import count_rollouts, flat
 
-import tuning.objective
 import wmrjax as w
 from tuning import bayesian, optimize
 from tuning.bayesian import STUDY_NAME, optuna_method, storage_url
 from tuning.config import TuneConfig
 from tuning.harness import CHECKPOINT, run
-from tuning.objective import Batch, Floors, Objective, Weights, batch_costs, batch_loss
+from tuning.objective import Batch, Floors, Objective, Weights, batch_costs
 from tuning.preflight import check_optuna
 from tuning.tuner import Method, StepInfo
 
@@ -62,14 +61,7 @@ def _method(objective, out_dir, sampler="tpe"):
 
 
 def test_optuna_scores_counts_and_keeps_its_trials_and_returns_the_best(tmp_path, monkeypatch):
-    ran = []  # scenario-rollouts, counted by the compiled program as it runs them
-
-    def counted(theta, scenarios, reference, objective):
-        loss, (terms, costs) = batch_loss(theta, scenarios, reference, objective)
-        jax.debug.callback(lambda diverged: ran.append(np.size(diverged)), costs.diverged)
-        return loss, (terms, costs)
-
-    monkeypatch.setattr(tuning.objective, "batch_loss", counted)
+    ran = count_rollouts(monkeypatch)  # scenario-rollouts, as the compiled program runs them
     objective = _objective()
     result = _run(_method(objective, tmp_path), objective, tmp_path)
     counts = [row["rollouts"] for row in result.history]

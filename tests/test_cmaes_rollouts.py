@@ -3,25 +3,18 @@ population's loss runs (population × training batch), and no others."""
 
 import jax
 import numpy as np
+from helpers import count_rollouts
 
-import tuning.objective
 import wmrjax as w
 from tuning.cmaes import cmaes_method
 from tuning.harness import run
-from tuning.objective import Batch, Floors, Objective, Weights, batch_costs, batch_loss
+from tuning.objective import Batch, Floors, Objective, Weights, batch_costs
 
 POPULATION, GENERATIONS, BATCH = 4, 3, 2
 
 
 def test_cmaes_counts_the_rollouts_it_runs(tmp_path, monkeypatch):
-    ran = []  # scenario-rollouts, counted by the compiled program as it runs them
-
-    def counted(theta, scenarios, reference, objective):
-        loss, (terms, costs) = batch_loss(theta, scenarios, reference, objective)
-        jax.debug.callback(lambda diverged: ran.append(np.size(diverged)), costs.diverged)
-        return loss, (terms, costs)
-
-    monkeypatch.setattr(tuning.objective, "batch_loss", counted)  # what the population runs
+    ran = count_rollouts(monkeypatch)  # scenario-rollouts, as the compiled program runs them
     space, settings = w.gain_space(), w.Settings(dt=1e-3, t_final=0.5)
     objective = Objective(w.Robust(), settings, Weights(), Floors(), space)
     scenarios = w.sample_scenarios(jax.random.PRNGKey(0), BATCH)
