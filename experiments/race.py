@@ -48,8 +48,8 @@ def best(run: dict) -> float:
 
 
 def median(values) -> float:
-    """The median, inf counted as larger than everything (so a level reached on fewer
-    than half the seeds has an infinite median)."""
+    """The median, inf counted as larger than everything (so a level reached on half the
+    seeds or fewer, of an even count, or on fewer than half, has an infinite median)."""
     return float(np.median(np.asarray(values, dtype=float)))
 
 
@@ -72,8 +72,9 @@ def levels_table(runs: dict[str, list[dict]]) -> dict:
 
 def gradient_speedups(runs: dict[str, list[dict]], reference: str = "gradient") -> dict:
     """For each other method b: per seed, the time b takes to reach its own best, over the
-    time the reference method takes to reach it (inf where it never does); and their
-    median. The brief's targets read this: at least 3 (8 gains), 10 (many parameters)."""
+    time the reference method takes to reach it (0 where the reference never does, inf
+    where b never beat the start, which the reference holds at 0); and their median. The
+    issue's targets read this: at least 3 (8 gains), 10 (many parameters)."""
     out = {}
     for name, own in runs.items():
         if name == reference:

@@ -87,26 +87,38 @@ def test_optuna_scores_counts_and_keeps_its_trials_and_returns_the_best(tmp_path
 
 def test_optuna_resumes_its_study_and_fails_what_a_stop_left_running(tmp_path):
     objective = _objective()
-    _run(_method(objective, tmp_path), objective, tmp_path, steps=2)
-    stale = optuna.load_study(study_name=STUDY_NAME, storage=storage_url(tmp_path)).ask()
+    _run(_method(objective, tmp_path), objective, tmp_path, steps=2)  # checkpointed at 2
+    # then, as if a third step had told its trials and a fourth had asked one, and stopped
+    study = optuna.load_study(study_name=STUDY_NAME, storage=storage_url(tmp_path))
+    for _ in range(TRIALS):
+        study.tell(study.ask(), 50.0)
+    stale = study.ask()
     resumed = _run(_method(objective, tmp_path), objective, tmp_path, steps=STEPS, resume=True)
     assert [row["iteration"] for row in resumed.history] == list(range(STEPS + 1))
-    assert resumed.history[-1]["rollouts"] == STEPS * TRIALS * BATCH
+    assert resumed.history[-1]["rollouts"] == STEPS * TRIALS * BATCH  # the history's own
     study = optuna.load_study(study_name=STUDY_NAME, storage=storage_url(tmp_path))
     states = [t.state for t in study.trials]
-    assert states.count(optuna.trial.TrialState.COMPLETE) == STEPS * TRIALS
+    told_after_the_checkpoint = TRIALS  # kept in the study, for the sampler
+    assert states.count(optuna.trial.TrialState.COMPLETE) == (
+        STEPS * TRIALS + told_after_the_checkpoint
+    )
     assert study.trials[stale.number].state == optuna.trial.TrialState.FAIL
 
 
 @pytest.mark.parametrize("sampler", ["cmaes", "gp"])
 def test_optunas_other_samplers_tune(tmp_path, sampler):
+    """Past their start: the GP's 10 random trials, CMA-ES's first trial and a generation
+    of its 4 + 3 ln 8 = 10, so that the model and the update run."""
     needs = {"cmaes": "cmaes", "gp": "torch"}[sampler]
     pytest.importorskip(needs)
-    objective = _objective()
-    result = _run(_method(objective, tmp_path, sampler), objective, tmp_path, steps=2)
-    assert result.history[-1]["rollouts"] == 2 * TRIALS * BATCH
+    objective, steps = _objective(), 4  # 12 trials
+    result = _run(_method(objective, tmp_path, sampler), objective, tmp_path, steps=steps)
+    assert result.history[-1]["rollouts"] == steps * TRIALS * BATCH
     study = optuna.load_study(study_name=STUDY_NAME, storage=storage_url(tmp_path))
-    assert len(study.trials) == 2 * TRIALS
+    assert len(study.trials) == steps * TRIALS
+    if sampler == "cmaes":  # the trials after its first generation come from CMA-ES
+        attrs = study.trials[-1].system_attrs
+        assert any("generation" in key for key in attrs), attrs
 
 
 def test_a_sampler_whose_package_is_missing_is_refused_up_front(monkeypatch):
@@ -128,7 +140,7 @@ def test_optuna_needs_a_box_for_every_parameter():
     with pytest.raises(ValueError, match="--method optuna samples the parameters' box"):
         TuneConfig.of(method="optuna", bounds=False).checked()
     space = w.ParamSpace({"k": np.array(1.0)}, {"k": w.Real()})
-    with pytest.raises(ValueError, match=r"\['k'\] have none"):
+    with pytest.raises(ValueError, match=r"\['k'\] have an infinite bound"):
         check_optuna(TuneConfig.of(method="optuna"), space)
 
 

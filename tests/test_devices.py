@@ -110,8 +110,9 @@ def test_a_batch_in_chunks_gives_what_one_pass_gives(monkeypatch):
 
 def test_the_baseline_runs_in_chunks_with_its_gains_on_every_device(monkeypatch):
     """FL rolled out in chunks under jit, its gains replicated over the devices as the
-    tuner places them: that placement does not hold inside the chunks' shard_map, so
-    nothing may carry it there (FL's zeros_like of a gain did: a ValueError)."""
+    tuner places them: that placement does not hold inside the chunks' shard_map, where
+    the gains enter as its input (closed over, FL's zeros_like of a gain carried the
+    placement there: a ValueError)."""
     import jax
 
     import wmrjax as w

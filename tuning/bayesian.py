@@ -3,7 +3,8 @@
 Optuna (an optional extra: `pip install -e '.[optuna]'`) samples the same coordinates
 as the other tuners (`ParamSpace.to_vector`: the logs of positive parameters) within
 the same box (`ParamSpace.box`), one float distribution per entry, named as
-history.csv's columns. Its first trial is the initial parameters. Each iteration asks
+history.csv's columns (whose values are in natural units: the study's "lam1" of 0.69
+is Λ₁ = 2). Its first trial is the initial parameters. Each iteration asks
 the sampler for `trials` trials, scores them in one batched call on the iteration's
 training batch (the objective, batch and rollouts of CMA-ES), and tells it the
 losses. The study lives in an SQLite file (`STUDY_FILE` in the run's --out), so that

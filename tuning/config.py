@@ -369,7 +369,9 @@ class TuneConfig:
         None,
         "s; each tuner stops after the iteration during which its tuning time passes this "
         "(history.csv's elapsed_s less eval_s, the held-out evaluations'; compilation "
-        "included), and its gains are then evaluated as at a last iteration",
+        "included), and its gains are then evaluated as at a last iteration; the gradient "
+        "tuner's schedule (the cosine of --lr-final, the averaging of --average-fraction) "
+        "still follows --iterations",
         default_text="none: every iteration",
         metavar="S",
     )

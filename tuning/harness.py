@@ -125,7 +125,8 @@ def run(
     eval_s = history[-1].get("eval_s", 0.0)  # a checkpoint from before the column: 0
     rollouts = history[-1]["rollouts"]
     if time_budget is not None and elapsed0 - eval_s >= time_budget:
-        iterations = start  # resumed after its budget was spent: nothing left to run
+        log(f"[{method.name}] its --time-budget {time_budget} s was spent before: nothing to run")
+        iterations = start
     clock = time.perf_counter()
     for it in range(start, iterations):
         state, info = method.step(state, train_batch(it))

@@ -141,8 +141,9 @@ def check_optuna(config: TuneConfig, space: ParamSpace) -> None:
     unbounded = [name for name, ok in zip(space.names(), finite, strict=True) if not ok]
     if unbounded:
         raise ValueError(
-            f"--method optuna samples within the parameters' bounds: {unbounded} have none "
-            "(give them bounds in the controller's space())"
+            f"--method optuna samples within the parameters' box: {unbounded} have an infinite "
+            "bound in the search coordinates (none given, or a Positive from 0, whose log is "
+            "-inf): give them finite bounds in the controller's space()"
         )
 
 

@@ -63,10 +63,14 @@ def warning_lines(name: str, selection: dict, worse: dict[str, float]) -> list[s
             f"`python -m tuning.optimize` exits with status {WORSE_THAN_START}"
         )
     if selection.get("unchanged"):
+        why = (
+            "no trial beat its first one, the initial gains, on its own batch"
+            if name == "optuna"
+            else "none of its steps moved them"
+        )
         lines.append(
-            f"[{name}] WARNING: the tuner returns the initial gains unchanged: nothing it tried "
-            "scored below them (Optuna: no trial beat its first one, the initial gains, on its "
-            f"own batch); `python -m tuning.optimize` exits with status {WORSE_THAN_START}"
+            f"[{name}] WARNING: the tuner returns the initial gains unchanged ({why}); "
+            f"`python -m tuning.optimize` exits with status {WORSE_THAN_START}"
         )
     if worse:
         lines.append(f"[{name}] WARNING: the returned gains are worse at dt/4 on: {_named(worse)}")
