@@ -12,6 +12,7 @@ losses. The study lives in an SQLite file (`STUDY_FILE` in the run's --out), so 
 optuna-dashboard shows it; a --resume goes on with it.
 """
 
+import functools
 import importlib.util
 import math
 from pathlib import Path
@@ -75,36 +76,32 @@ def optuna_method(
 
     sampler: "tpe", "cmaes" (Optuna's defaults: the mean at the box's centre, σ a sixth of
     its narrowest side; its x0 and sigma0 are deprecated) or "gp";
-    trials: trials per iteration; box: (low, high) of θ (`ParamSpace.box`), finite;
-    seed: the sampler's; out: the run's directory, which holds the study.
+    trials: trials per iteration; box: (low, high) of θ (`ParamSpace.box`), finite
+    (`tuning.preflight.check_optuna` says so before a run); seed: the sampler's; out:
+    the run's directory, which holds the study.
     """
     import optuna
 
     low, high = (np.asarray(b, dtype=float) for b in box)
-    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
-        raise ValueError("--method optuna needs a finite box for every parameter")
     names = objective.space.names()
     distributions = {
         name: optuna.distributions.FloatDistribution(float(lo), float(hi))
         for name, lo, hi in zip(names, low, high, strict=True)
     }
     population_loss = candidates_loss(objective)
-    storage = storage_url(out)
-    studies = {}  # storage URL -> its study, loaded once per process
 
+    @functools.cache  # the study, loaded once per process
     def study_of():
-        if storage not in studies:
-            optuna.logging.set_verbosity(optuna.logging.WARNING)
-            study = optuna.create_study(
-                study_name=STUDY_NAME,
-                storage=storage,
-                sampler=_sampler(optuna, sampler, seed),
-                direction="minimize",
-                load_if_exists=True,
-            )
-            _fail_interrupted(optuna, study)
-            studies[storage] = study
-        return studies[storage]
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        study = optuna.create_study(
+            study_name=STUDY_NAME,
+            storage=storage_url(out),
+            sampler=_sampler(optuna, sampler, seed),
+            direction="minimize",
+            load_if_exists=True,
+        )
+        _fail_interrupted(optuna, study)
+        return study
 
     def init(theta0):
         theta0 = np.asarray(theta0, dtype=float)
