@@ -188,3 +188,13 @@ def run_python(*args: str, **options) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, *args], capture_output=True, text=True, env=python_env(), **options
     )
+
+
+def run_optimize(args, out) -> tuple[subprocess.CompletedProcess, dict]:
+    """`python -m tuning.optimize *args --out out` as a user runs it (its own process: every
+    core a device, whole rollout loops compiled as one kernel, which a test's process, its
+    backend already started, cannot give a run in it): (the finished process, result.json)."""
+    proc = run_python("-m", "tuning.optimize", *args, "--out", str(out), timeout=900)
+    result_file = Path(out) / "result.json"
+    assert result_file.exists(), proc.stderr[-3000:]
+    return proc, read_json(result_file)

@@ -15,9 +15,6 @@ jax.config.update("jax_enable_x64", True)
 import wmrjax as w
 batch = w.sample_scenarios(jax.random.PRNGKey(4), 5)  # 5: padded to a multiple of the devices
 costs = w.tracking_cost_batch(w.Gains.paper(), batch, t_final=0.5)
-def mean_loss(g):
-    return w.tracking_cost_batch(g, batch, t_final=0.5).loss.mean()
-grad = jax.grad(mean_loss)(w.Gains.paper())
 traj = w.simulate_batch(w.Gains.paper(), batch, t_final=0.05)
 from wmrjax._infra import devices
 devices.CPU_CHUNK = 2  # 11 scenarios: each device's share of 4 in 2 chunks of 2 (1 padding)
@@ -29,13 +26,21 @@ if {devices} > 1:
 grad_chunked = jax.jit(jax.grad(eleven_loss))(w.Gains.paper(), eleven)
 devices.CPU_CHUNK = 10**9
 grad_eleven = jax.jit(jax.grad(eleven_loss))(w.Gains.paper(), eleven)
+import optax
+from wmrjax.search.scenario_space import paper_box
+from wmrjax.search.worst_case import Attack, ascent_step, gradient_search
+adam = optax.adam(0.2)  # 3 steps from 3 restarts: the later steps take the first's outputs
+attack = Attack("ise", w.Robust(), w.Gains.paper(), w.Settings(t_final=0.5))
+ascent = ascent_step(attack, paper_box(), adam)
+search = gradient_search(ascent, adam, paper_box(), jax.random.PRNGKey(6), 9, 3, cost_ratio=1.0)
 print(json.dumps({{
     "devices": len(jax.devices()),
     "loss": costs.loss.tolist(),
-    "grad": [float(x) for leaf in grad for x in jax.numpy.ravel(leaf)],
     "grad_chunked": [float(x) for leaf in grad_chunked for x in jax.numpy.ravel(leaf)],
     "grad_eleven": [float(x) for leaf in grad_eleven for x in jax.numpy.ravel(leaf)],
     "pose": traj.pose[:, -1].tolist(),
+    "ascent": search.values.tolist(),
+    "ascent_compiles": ascent._cache_size(),
 }}))
 """
 
@@ -49,8 +54,9 @@ def _run(devices: int) -> dict:
 def test_sharded_batch_equals_unsharded():
     one, three = _run(1), _run(3)
     assert one["devices"] == 1 and three["devices"] == 3
-    for field in ("loss", "grad", "pose"):
+    for field in ("loss", "pose", "ascent"):
         np.testing.assert_allclose(three[field], one[field], rtol=1e-12, atol=1e-12)
+    assert one["ascent_compiles"] == three["ascent_compiles"] == 1  # its outputs replicated
     for run in (one, three):  # in chunks (3 devices: a shard_map), against one pass
         np.testing.assert_allclose(run["grad_chunked"], one["grad_eleven"], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(three["grad_eleven"], one["grad_eleven"], rtol=1e-12, atol=1e-12)

@@ -9,6 +9,7 @@ import sys
 import jax
 import numpy as np
 import pytest
+from helpers import run_optimize
 
 import wmrjax as w
 from experiments import pareto
@@ -289,7 +290,8 @@ def test_the_default_run_improves_every_heldout_metric_at_dt4(tmp_path):
     # the default 20 s run, reported on a smaller held-out set (the 8 named scenarios,
     # four outside the training ranges, and 4 drawn) and evaluated only at its end
     args = ["--heldout-size", "4", "--eval-every", "40", "--no-plots", "--no-compile-cache"]
-    result = optimize.main([*args, "--out", str(tmp_path)])
+    proc, result = run_optimize(args, tmp_path)
+    assert proc.returncode == 0, proc.stdout[-3000:]
     report = result["methods"]["gradient"]["report_dt4"]
     changes = {m: v["change"] for m, v in report["average"].items()}
     assert all(change < 0 for change in changes.values()), changes
@@ -303,7 +305,8 @@ def test_the_run_under_20_Nm_keeps_every_heldout_target(tmp_path):
     # is astray (max ‖e‖ after 10 s past the look-ahead C); the named scenarios hold the
     # hard slip onsets that the paper's kinematic law loses under this limit
     args = ["--torque-limit", "20", "--heldout-size", "4", "--eval-every", "40", "--no-plots"]
-    result = optimize.main([*args, "--no-compile-cache", "--out", str(tmp_path)])
+    proc, result = run_optimize([*args, "--no-compile-cache"], tmp_path)
+    assert proc.returncode == 0, proc.stdout[-3000:]
     assert result["rollouts"]["controller"]["kinematic_law"] == "point"
     report = result["methods"]["gradient"]["report_dt4"]
     assert report["diverged"]["after"] == 0

@@ -74,14 +74,20 @@ def batch_sharding() -> NamedSharding:
     return NamedSharding(_mesh(), PartitionSpec(BATCH_AXIS))
 
 
+def replicated() -> NamedSharding:
+    """Every device holds the whole array."""
+    return NamedSharding(_mesh(), PartitionSpec())
+
+
 def replicate(tree):
     """`tree` copied onto every device: the placement jit gives the outputs of a sharded step.
 
     Parameters and optimiser state that start this way keep one placement from
-    the first step on, so the step compiles once.
+    the first step on, so the step compiles once (a step whose carried values have a
+    batch axis, which XLA would split over the devices, declares its outputs
+    `replicated()`).
     """
-    sharding = NamedSharding(_mesh(), PartitionSpec())
-    return jax.device_put(tree, sharding)
+    return jax.device_put(tree, replicated())
 
 
 def whole(tree):

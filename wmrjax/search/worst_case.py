@@ -23,7 +23,7 @@ import numpy as np
 import optax
 from jax import Array
 
-from wmrjax._infra.devices import map_chunks, over_devices
+from wmrjax._infra.devices import map_chunks, over_devices, replicate, replicated
 from wmrjax._infra.numerics import worst_index
 from wmrjax.control.protocol import Controller
 from wmrjax.search.scenario_space import ScenarioSpace
@@ -118,7 +118,7 @@ def ascent_step(attack: Attack, space: ScenarioSpace, optimizer):
 
     ascend = projected_ascent(total, optimizer, space.project)
 
-    @jax.jit
+    @functools.partial(jax.jit, out_shardings=replicated())
     def step(thetas, opt_state):
         thetas, opt_state, (value, diverged) = ascend(thetas, opt_state)
         return thetas, opt_state, value, diverged
@@ -143,7 +143,7 @@ def ascent_of_each(attack: Attack, space: ScenarioSpace, optimizer):
     (m, r, size): r restarts each; value, diverged (m, r)), the parameters an argument
     (`attack.params` is not read), so that one compile serves any parameter sets. Jitted."""
 
-    @jax.jit
+    @functools.partial(jax.jit, out_shardings=replicated())
     def step(params, thetas, opt_state):
         def total(thetas):
             costs = _costs_of_each(attack, space, params, thetas)
@@ -168,7 +168,7 @@ def worst_of_each(step, optimizer, space: ScenarioSpace, params, key: Array, res
         raise ValueError(f"need restarts >= 1 and steps >= 1, got {restarts} and {steps}")
     m = jax.tree.leaves(params)[0].shape[0]
     thetas = jnp.broadcast_to(space.sample(key, restarts), (m, restarts, space.size))
-    opt_state = optimizer.init(thetas)
+    thetas, opt_state = replicate((thetas, optimizer.init(thetas)))  # step compiles once
     worst, diverged = np.full(m, -np.inf), np.zeros(m, dtype=bool)
     for _ in range(steps):
         thetas, opt_state, value, lost = step(params, thetas, opt_state)
@@ -242,7 +242,7 @@ def gradient_search(
             "lower the restarts"
         )
     thetas = space.sample(key, restarts)
-    opt_state = optimizer.init(thetas)
+    thetas, opt_state = replicate((thetas, optimizer.init(thetas)))  # step compiles once
     started, rows = time.perf_counter(), []
     for k in range(steps):
         before = np.asarray(thetas)
@@ -308,12 +308,9 @@ def gradient_cost_ratio(evaluate, step, optimizer, space, key, restarts: int, re
     here (a search then times no compilation): how many rollouts a value-and-gradient
     costs."""
     thetas = space.sample(key, restarts)
-    opt_state = optimizer.init(thetas)
+    thetas, opt_state = replicate((thetas, optimizer.init(thetas)))  # as gradient_search's
     jax.block_until_ready(evaluate(thetas))
-    # compiled twice: for the first step's inputs, and for the later steps' (their
-    # outputs, split over the devices)
     thetas, opt_state, *_ = jax.block_until_ready(step(thetas, opt_state))
-    jax.block_until_ready(step(thetas, opt_state))
 
     def best_of(fn):
         times = []
