@@ -109,7 +109,9 @@ def projected_ascent(score, optimizer, project):
 def ascent_step(attack: Attack, space: ScenarioSpace, optimizer):
     """(thetas, opt_state) -> (thetas, opt_state, value, diverged): one projected step
     up the surrogate (`projected_ascent`), each row of thetas (n, size) its own
-    restart; value and diverged are those at the thetas before the step. Jitted."""
+    restart; value and diverged are those at the thetas before the step. Jitted, its
+    outputs replicated over the devices: from `replicate`d points, every step runs the
+    one compiled program."""
 
     def total(thetas):
         costs = _costs(attack, space, thetas)
@@ -141,7 +143,8 @@ def ascent_of_each(attack: Attack, space: ScenarioSpace, optimizer):
     """(params, thetas, opt_state) -> (thetas, opt_state, value, diverged): `ascent_step`
     for m parameter sets at once (params: a leading axis m on every leaf; thetas
     (m, r, size): r restarts each; value, diverged (m, r)), the parameters an argument
-    (`attack.params` is not read), so that one compile serves any parameter sets. Jitted."""
+    (`attack.params` is not read), so that one compile serves any parameter sets. Jitted,
+    its outputs replicated, as `ascent_step`'s."""
 
     @functools.partial(jax.jit, out_shardings=replicated())
     def step(params, thetas, opt_state):
