@@ -239,6 +239,10 @@ def _write(path, text):
         (lambda d: ["--init-gains", str(d / "missing.json")], "--init-gains .*missing.json"),
         (lambda d: ["--init-gains", _write(d / "g.json", '{"lam": [2')], "not valid JSON"),
         (lambda d: ["--resume", "--out", str(d)], "holds no run"),
+        (
+            lambda d: ["--resume", "--out", str(d), "--iter", "3", "--no-plots"],
+            r"takes no others: drop --iterations, --no-plots \(",
+        ),
         (lambda d: ["--out", _write(d / "file", "") + "/sub"], "cannot create"),
         (lambda d: ["--weight-tracking", "nan"], "--weight-tracking must be finite"),
         (lambda d: ["--weight-worst", "2"], "--weight-worst must be in"),

@@ -23,6 +23,7 @@ dt/4. Everything is written to --out. The options are the fields of
 """
 
 import argparse
+import copy
 import dataclasses
 import json
 import sys
@@ -144,7 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--resume",
         action="store_true",
-        help="continue the run in --out from its checkpoint, with its config.json",
+        help="continue the run in --out from its checkpoint, with its config.json (no "
+        "other settings: a flag that sets one is refused)",
     )
     p.add_argument(
         "--overwrite",
@@ -223,6 +225,13 @@ def read_config(argv=None, parser: argparse.ArgumentParser | None = None) -> Tun
     if args.resume:
         if not args.out:
             parser.error("--resume needs --out DIR of the run to continue")
+        given = _settings_given(parser, argv)
+        if given:
+            parser.error(
+                f"--resume continues the run in {args.out} with the settings of its "
+                f"config.json, and takes no others: drop {', '.join(given)} (or start a new "
+                "run with them)"
+            )
         saved = Path(args.out) / "config.json"
         if not saved.is_file():
             parser.error(f"--resume: {args.out} holds no run to continue (no config.json)")
@@ -238,6 +247,21 @@ def read_config(argv=None, parser: argparse.ArgumentParser | None = None) -> Tun
     except ValueError as exc:
         parser.error(str(exc))
     return config
+
+
+def _settings_given(parser: argparse.ArgumentParser, argv) -> list[str]:
+    """The flags of argv that set a setting (--config, or the flag of any setting of
+    `tuning.config.FIELDS` but --out), whatever their values: what a --resume would
+    ignore. --no-compile-cache, --quiet and --overwrite change no result: not these."""
+    names = [n for n, field in settings.FIELDS.items() if field.metadata["cli"] and n != "out"]
+    probe, unset = copy.deepcopy(parser), object()
+    probe.set_defaults(config=unset, **dict.fromkeys(names, unset))
+    args = probe.parse_args(argv)
+    return [
+        f"--config {args.config}" if name == "config" else flag(name)
+        for name in ("config", *names)
+        if getattr(args, name, unset) is not unset
+    ]
 
 
 def _controller(parser: argparse.ArgumentParser, config: TuneConfig):
