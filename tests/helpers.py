@@ -191,9 +191,10 @@ def run_python(*args: str, **options) -> subprocess.CompletedProcess:
 
 
 def run_optimize(args, out) -> tuple[subprocess.CompletedProcess, dict]:
-    """`python -m tuning.optimize *args --out out` as a user runs it (its own process: every
-    core a device, whole rollout loops compiled as one kernel, which a test's process, its
-    backend already started, cannot give a run in it): (the finished process, result.json)."""
+    """(the finished process, its result.json) of `python -m tuning.optimize *args --out
+    out`, run as a user runs it: in its own process, where `configure_cpu` makes every
+    core a device and each rollout loop one kernel (a test's process, whose JAX backend
+    has started, keeps one device and dispatches loops an operation at a time)."""
     proc = run_python("-m", "tuning.optimize", *args, "--out", str(out), timeout=900)
     result_file = Path(out) / "result.json"
     assert result_file.exists(), proc.stderr[-3000:]

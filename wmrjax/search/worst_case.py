@@ -160,6 +160,12 @@ def ascent_of_each(attack: Attack, space: ScenarioSpace, optimizer):
     return step
 
 
+def _ascent_start(optimizer, thetas):
+    """(thetas, optimizer.init(thetas)) replicated over the devices, where an ascent step
+    puts its outputs: every step, the first too, runs the one compiled program."""
+    return replicate((thetas, optimizer.init(thetas)))
+
+
 def worst_of_each(step, optimizer, space: ScenarioSpace, params, key: Array, restarts, steps):
     """(worst (m,), diverged (m,)) of the same search against m parameter sets (a paired
     comparison): from the same `restarts` uniform points for every set, `steps`
@@ -171,7 +177,7 @@ def worst_of_each(step, optimizer, space: ScenarioSpace, params, key: Array, res
         raise ValueError(f"need restarts >= 1 and steps >= 1, got {restarts} and {steps}")
     m = jax.tree.leaves(params)[0].shape[0]
     thetas = jnp.broadcast_to(space.sample(key, restarts), (m, restarts, space.size))
-    thetas, opt_state = replicate((thetas, optimizer.init(thetas)))  # step compiles once
+    thetas, opt_state = _ascent_start(optimizer, thetas)
     worst, diverged = np.full(m, -np.inf), np.zeros(m, dtype=bool)
     for _ in range(steps):
         thetas, opt_state, value, lost = step(params, thetas, opt_state)
@@ -245,7 +251,7 @@ def gradient_search(
             "lower the restarts"
         )
     thetas = space.sample(key, restarts)
-    thetas, opt_state = replicate((thetas, optimizer.init(thetas)))  # step compiles once
+    thetas, opt_state = _ascent_start(optimizer, thetas)
     started, rows = time.perf_counter(), []
     for k in range(steps):
         before = np.asarray(thetas)
@@ -311,7 +317,7 @@ def gradient_cost_ratio(evaluate, step, optimizer, space, key, restarts: int, re
     here (a search then times no compilation): how many rollouts a value-and-gradient
     costs."""
     thetas = space.sample(key, restarts)
-    thetas, opt_state = replicate((thetas, optimizer.init(thetas)))  # as gradient_search's
+    thetas, opt_state = _ascent_start(optimizer, thetas)
     jax.block_until_ready(evaluate(thetas))
     thetas, opt_state, *_ = jax.block_until_ready(step(thetas, opt_state))
 
