@@ -1,7 +1,7 @@
 """Speed of the simulator and its gradients, side by side with NumPy, Numba and solve_ivp.
 
     python -m experiments.benchmark            # the full run (the paper's 20 s), ~20 min on 2 cores
-    python -m experiments.benchmark --quick    # 1 s horizons, small batches: mostly compilation
+    python -m experiments.benchmark --quick    # 1 s horizons, small batches, whole loops only
     python -m experiments.benchmark --out bench.json
     (scipy comes with the test extras: pip install -e ".[test]"; numba with
     pip install -e ".[bench]", and the table says when it is missing)
@@ -16,8 +16,10 @@ compile times; the baselines on the same model and scenarios: the hand-written
 NumPy model of
 `experiments.numpy_model` (batch vectorised, a Python loop over RK4 steps), the
 same loop compiled by Numba in `experiments.numba_model` (scalar code, the
-scenarios across the cores; at every batch size, best of 3 after a first call
-that compiles) and `scipy.integrate.solve_ivp` (DOP853) per scenario at matched
+scenarios across the cores), in its full form (a direct port of the model) and
+its lean one (the robots' constants once per scenario, the sinusoids by angle
+addition, as wmrjax computes them; at every batch size, best of 3 after a first
+call that compiles) and `scipy.integrate.solve_ivp` (DOP853) per scenario at matched
 accuracy, each checked against the JAX costs; the FLOP and transcendental counts
 of one RK4 step (XLA cost analysis) against the machine's peak; a roofline:
 the measured cost, on one core, of one float64 sin and of one FMA per array
@@ -95,16 +97,25 @@ def run(size: str) -> dict:
     result["forward"] = forward
     result["gradient"] = gradients(size)
     print("gradient, whole loops:", result["gradient"])
-    result["gradient_part_loops"] = _section_in_subprocess("gradients-part-loops", size)
+    if size == "full":  # the quick run's short rollouts would time dispatch, not the loops
+        result["gradient_part_loops"] = _section_in_subprocess("gradients-part-loops", size)
+    else:
+        result["gradient_part_loops"] = {"skipped": "measured in the full run only"}
     print("gradient, one dispatch per operation:", result["gradient_part_loops"])
     result["numpy"] = numpy_rows(key, flat_gains, dt, n_steps, costs64, forward)
-    result["numba"] = numba_rows(key, cfg["batches"], flat_gains, dt, n_steps, costs64, forward)
+    for name, lean in (("numba", False), ("numba_lean", True)):
+        result[name] = numba_rows(
+            key, cfg["batches"], flat_gains, dt, n_steps, costs64, forward, lean
+        )
     result["solve_ivp"] = solve_ivp_result(
         key, gains, flat_gains, t_final, dt, cfg["ivp_batch"], forward
     )
     print("solve_ivp:", result["solve_ivp"])
     result["flops"], cost = flops_result(gains, w.paper_scenario(), dt, forward)
-    result["roofline"] = roofline_result(cost, forward, result["numba"])
+    numba_forms = [
+        r for k in ("numba", "numba_lean") if isinstance(result[k], list) for r in result[k]
+    ]
+    result["roofline"] = roofline_result(cost, forward, numba_forms)
     print("roofline:", result["roofline"])
     batch = 1024
     one_device = _section_in_subprocess("forward-one-device", size)["steps_per_s"]
@@ -144,22 +155,26 @@ def table(result: dict) -> str:
     for r in result["numpy"]:
         row(f"NumPy float64 batch {r['batch']} (steps/s)", f"{r['steps_per_s']:.3g}")
         row(f"  JAX / NumPy at batch {r['batch']}", f"{r['jax_over_numpy']:.1f}×")
-    if "missing" in result["numba"]:
-        lines.append(f"Numba baseline left out: {result['numba']['missing']}")
-    else:
+    for key, form in (("numba", "full"), ("numba_lean", "lean")):
+        if "missing" in result[key]:
+            lines.append(f"Numba baseline ({form}) left out: {result[key]['missing']}")
+            continue
         row(
-            "Numba compile (or cache load), first call (s)",
-            f"{result['numba'][0]['compile_s']:.1f}",
+            f"Numba {form}: compile (or cache load), first call (s)",
+            f"{result[key][0]['compile_s']:.1f}",
         )
-        for r in result["numba"]:
-            row(f"Numba float64 batch {r['batch']} (steps/s)", f"{r['steps_per_s']:.3g}")
-            row(f"  JAX / Numba at batch {r['batch']}", f"{r['jax_over_numba']:.1f}×")
+        for r in result[key]:
+            row(f"Numba {form} float64 batch {r['batch']} (steps/s)", f"{r['steps_per_s']:.3g}")
+            row(f"  JAX / Numba {form} at batch {r['batch']}", f"{r[f'jax_over_{key}']:.1f}×")
     ivp = result["solve_ivp"]
     row(f"solve_ivp DOP853 rtol {ivp['rtol']} (sim s / s)", f"{ivp['simulated_s_per_wall_s']:.3g}")
     row("JAX batch 1 (sim s / s)", f"{ivp['jax_batch1_simulated_s_per_wall_s']:.3g}")
     row("  JAX / solve_ivp", f"{ivp['jax_over_solve_ivp']:.0f}×")
     for key, label in (("gradient", "whole loops"), ("gradient_part_loops", "per-op loops")):
         g = result[key]
+        if "skipped" in g:
+            lines.append(f"[{label}] gradients: {g['skipped']}")
+            continue
         row(f"[{label}] forward batch {g['batch']} (s)", f"{g['forward_s']:.2f}")
         if "reverse_s" in g:
             row(f"[{label}] reverse gradient (s)", f"{g['reverse_s']:.2f}")
@@ -169,7 +184,7 @@ def table(result: dict) -> str:
         row(f"[{label}] forward-mode gradient, 8 tangents (s)", f"{g['forward_mode_s']:.2f}")
         row("  / forward", f"{g['forward_mode_ratio']:.2f}×")
         row("  compile (s)", f"{g['forward_mode_compile_s']:.1f}")
-    g = result["gradient_part_loops"]
+    g = result["gradient"]
     f64 = [r for r in result["forward"] if r["dtype"] == "float64"]
     row(f"compile forward, float64 batch {f64[-1]['batch']} (s)", f"{f64[-1]['compile_s']:.1f}")
     row(
@@ -190,7 +205,7 @@ def table(result: dict) -> str:
     )
     row("per RK4 step, JAX float64 best (ns per core)", f"{rf['jax_step_ns_per_core']:.0f}")
     if "numba_step_ns_per_core" in rf:
-        row("per RK4 step, Numba best (ns per core)", f"{rf['numba_step_ns_per_core']:.0f}")
+        row("per RK4 step, Numba best of both (ns per core)", f"{rf['numba_step_ns_per_core']:.0f}")
     d = result["devices"]
     row(f"second core: all / one device, batch {d['batch']}", f"{d['speedup']:.2f}×")
     lines += ["", f"peak: {fl['derivation']}", f"roofline: {rf['method']}"]
@@ -206,7 +221,8 @@ def main(argv=None) -> dict:
     parser.add_argument(
         "--quick",
         action="store_true",
-        help="1 s horizons, batches 1 and 1024: a smoke run, mostly compilation",
+        help="1 s horizons, batches 1 and 1024, the gradients with whole loops only (not "
+        "per-op loops): a smoke run, mostly compilation",
     )
     parser.add_argument("--out", default=None, help="write the results as JSON to this file")
     parser.add_argument("--section", choices=sorted(SECTIONS), help=argparse.SUPPRESS)

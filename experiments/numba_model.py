@@ -9,6 +9,13 @@ smoothstep edges, sinusoids, disturbance, target) from its own parameters. It
 shares no code with wmrjax. It is scalar code: every scenario runs on one core
 with no SIMD across the batch (the cores share the batch).
 
+It comes in two forms, one closed-loop law (`_rates`) fed two ways. The full form
+is a direct port of the model: at every RK4 node it evaluates every sinusoid's sine
+and cosine and the robots' constants (mass matrices, inertias). The lean form is
+what a user after speed writes: the constants once per scenario, and the sines and
+cosines advanced from node to node by angle addition, evaluated exactly every
+`BLOCK_STEPS` steps, as wmrjax itself computes them (`wmrjax.model.signals`).
+
 Numba is an optional dependency (`pip install -e '.[bench]'`): this module
 imports without it, `available()` says whether it is installed, and `rollout`
 raises an ImportError naming the extra when it is not.
@@ -65,6 +72,7 @@ TARGET_P0, TARGET_VEL, TARGET_AMP, TARGET_FREQ, TARGET_PHASE = (
     _column(f"target_{k}") for k in ("p0", "vel", "amp", "freq", "phase")
 )
 ROBOT, EST, POSE0 = _column("robot_m_g"), _column("est_m_g"), _column("pose0")
+BLOCK_STEPS = 100  # the lean form's steps between exact sines, as wmrjax.sim.rollout's
 M_G, I_G, A, C, M_W, I_W, I_D, B, R = range(len(ROBOT_FIELDS))  # offsets in a robot's columns
 
 
@@ -90,11 +98,17 @@ def parameter_table(arrays: dict) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate(blocks, axis=1), dtype=np.float64)
 
 
-def rollout(table: np.ndarray, gains: np.ndarray, dt: float, n_steps: int) -> np.ndarray:
+def rollout(
+    table: np.ndarray, gains: np.ndarray, dt: float, n_steps: int, lean: bool = False
+) -> np.ndarray:
     """Fixed-step RK4 over n_steps of dt s from rest at pose0; the final state (9, n):
     x, y, θ, φ̇_R, φ̇_L, Γ̂, Ŷ, ∫‖e‖², ∫‖τ‖², as `numpy_model.rollout` returns it.
 
     table: `parameter_table(...)`; gains: the 8 gains lam1, lam2, k1, k2, h, psi, vs, kappa.
+    lean: False, the full form, a direct port of the model (every signal's sine and the
+    robots' constants computed at every RK4 node); True, the lean form that a user after
+    speed writes: the constants once per scenario, the sinusoids advanced to each node by
+    angle addition and evaluated exactly every `BLOCK_STEPS` steps, as wmrjax does.
     """
     table = np.ascontiguousarray(table, dtype=np.float64)
     gains = np.ascontiguousarray(gains, dtype=np.float64)
@@ -102,7 +116,8 @@ def rollout(table: np.ndarray, gains: np.ndarray, dt: float, n_steps: int) -> np
         raise ValueError(f"need a table (n, {len(COLUMNS)}) and 8 gains")
     if numba is None:
         raise ImportError(f"the Numba baseline needs numba: {INSTALL}")
-    return _rollout_kernel(table, gains, float(dt), int(n_steps))
+    kernel = _lean_kernel if lean else _rollout_kernel
+    return kernel(table, gains, float(dt), int(n_steps))
 
 
 @_scalar
@@ -132,46 +147,114 @@ def _mass(p, who):
 
 
 @_scalar
-def _slip(p, t, j, window, window_d):
-    """Slip component j at t (m/s) and its rate (m/s²), inside the window."""
-    sarg = p[SLIP_FREQ + j] * t + p[SLIP_PHASE + j]
-    base = p[SLIP_BIAS + j] + p[SLIP_AMP + j] * np.sin(sarg)
-    rate = window_d * base + window * p[SLIP_AMP + j] * p[SLIP_FREQ + j] * np.cos(sarg)
+def _arguments(p, t, phased):
+    """The arguments ω·t (+ φ where phased) of the 7 sinusoids, rad: the slips γ̇_R, γ̇_L,
+    η̇, the disturbance on each wheel, the target's x and y."""
+    slip = (p[SLIP_PHASE], p[SLIP_PHASE + 1], p[SLIP_PHASE + 2]) if phased else (0.0, 0.0, 0.0)
+    dist = (p[DIST_PHASE], p[DIST_PHASE + 1]) if phased else (0.0, 0.0)
+    target = (p[TARGET_PHASE], p[TARGET_PHASE + 1]) if phased else (0.0, 0.0)
+    return (
+        p[SLIP_FREQ] * t + slip[0],
+        p[SLIP_FREQ + 1] * t + slip[1],
+        p[SLIP_FREQ + 2] * t + slip[2],
+        p[DIST_FREQ] * t + dist[0],
+        p[DIST_FREQ + 1] * t + dist[1],
+        p[TARGET_FREQ] * t + target[0],
+        p[TARGET_FREQ + 1] * t + target[1],
+    )
+
+
+@_scalar
+def _sin_cos(a):
+    """(sines, cosines) of a 7-tuple of angles, rad."""
+    return (
+        (
+            np.sin(a[0]),
+            np.sin(a[1]),
+            np.sin(a[2]),
+            np.sin(a[3]),
+            np.sin(a[4]),
+            np.sin(a[5]),
+            np.sin(a[6]),
+        ),
+        (
+            np.cos(a[0]),
+            np.cos(a[1]),
+            np.cos(a[2]),
+            np.cos(a[3]),
+            np.cos(a[4]),
+            np.cos(a[5]),
+            np.cos(a[6]),
+        ),
+    )
+
+
+@_scalar
+def _slip(p, j, window, window_d, sn, cs):
+    """Slip component j (m/s) and its rate (m/s²), inside the window, from the sine and
+    cosine of its argument."""
+    base = p[SLIP_BIAS + j] + p[SLIP_AMP + j] * sn
+    rate = window_d * base + window * p[SLIP_AMP + j] * p[SLIP_FREQ + j] * cs
     return window * base, rate
 
 
 @_scalar
-def _target(p, t, j):
+def _target(p, t, j, sn, cs):
     """Target coordinate j at t: position (m), velocity (m/s), acceleration (m/s²)."""
-    targ = p[TARGET_FREQ + j] * t + p[TARGET_PHASE + j]
-    tsin, tcos = np.sin(targ), np.cos(targ)
     amp, freq = p[TARGET_AMP + j], p[TARGET_FREQ + j]
-    pos = p[TARGET_P0 + j] + p[TARGET_VEL + j] * t + amp * tsin
-    return pos, p[TARGET_VEL + j] + amp * freq * tcos, -amp * freq**2 * tsin
+    pos = p[TARGET_P0 + j] + p[TARGET_VEL + j] * t + amp * sn
+    return pos, p[TARGET_VEL + j] + amp * freq * cs, -amp * freq**2 * sn
 
 
 @_scalar
-def _disturbance(p, t, j):
-    """Disturbance torque on wheel j at t, N m."""
-    return p[DIST_BIAS + j] + p[DIST_AMP + j] * np.sin(p[DIST_FREQ + j] * t + p[DIST_PHASE + j])
-
-
-@_scalar
-def _derivative(t, state, p, g):
-    """Closed-loop rates of the 9-tuple state, as a 9-tuple (numpy_model.derivative)."""
-    x, yy, th, wr, wl, gam, yh = state[:7]
-    lam1, lam2, k1, k2, h, psi, vs, kappa = g
-    # time-only signals
+def _signals(p, t, sn, cs):
+    """The time-only inputs at t, from the sines and cosines of `_arguments(p, t, True)`:
+    slips γ̇_R, γ̇_L, η̇ (m/s) each with its rate (m/s²); the target's x and y, each as
+    position (m), velocity (m/s), acceleration (m/s²); the disturbance on each wheel (N m).
+    """
     rise, rise_d = _edge(t - p[SLIP_T_ON], p[SLIP_RAMP])
     fall, fall_d = _edge(p[SLIP_T_OFF] - t, p[SLIP_RAMP])
     window, window_d = rise * fall, rise_d * fall - rise * fall_d
-    gr, gr_a = _slip(p, t, 0, window, window_d)
-    gl, gl_a = _slip(p, t, 1, window, window_d)
-    eta, eta_a = _slip(p, t, 2, window, window_d)
-    px, vx, ax = _target(p, t, 0)
-    py, vy, ay = _target(p, t, 1)
+    gr, gr_a = _slip(p, 0, window, window_d, sn[0], cs[0])
+    gl, gl_a = _slip(p, 1, window, window_d, sn[1], cs[1])
+    eta, eta_a = _slip(p, 2, window, window_d, sn[2], cs[2])
+    px, vx, ax = _target(p, t, 0, sn[5], cs[5])
+    py, vy, ay = _target(p, t, 1, sn[6], cs[6])
+    dist_r = p[DIST_BIAS] + p[DIST_AMP] * sn[3]
+    dist_l = p[DIST_BIAS + 1] + p[DIST_AMP + 1] * sn[4]
+    return gr, gr_a, gl, gl_a, eta, eta_a, px, vx, ax, py, vy, ay, dist_r, dist_l
+
+
+@_scalar
+def _constants(p):
+    """What the closed loop's rates take from the robots alone: the controller's model
+    (r, b, c, M11, M12, the skew term's coefficient) and the true robot's (r, b, the
+    slip-acceleration inertias q1, q2, the coefficients of the skew, lateral-slip and
+    lateral-acceleration terms, M11, M12, det M)."""
+    r_, b_ = p[EST + R], p[EST + B]
+    m11, m12 = _mass(p, EST)
+    skew_k = p[EST + M_G] * p[EST + A] * r_**2 / (2 * b_)
+    m_g, a, b, r = p[ROBOT + M_G], p[ROBOT + A], p[ROBOT + B], p[ROBOT + R]
+    yaw_inertia = r / (4 * b**2) * (p[ROBOT + I_G] + 2 * p[ROBOT + I_D])
+    q1 = m_g * r / 4 * (1 + a**2 / b**2) + yaw_inertia
+    q2 = m_g * r / 4 * (1 - a**2 / b**2) - yaw_inertia
+    big, small = _mass(p, ROBOT)
+    return (
+        r_, b_, p[EST + C], m11, m12, skew_k,
+        r, b, q1, q2, m_g * a * r**2 / (2 * b), m_g * r / 2, m_g * a * r / (2 * b),
+        big, small, big**2 - small**2,
+    )  # fmt: skip
+
+
+@_scalar
+def _rates(state, sig, k, g):
+    """Closed-loop rates of the 9-tuple state, as a 9-tuple (numpy_model.derivative), from
+    the `_signals` `sig` and the `_constants` `k`."""
+    x, yy, th, wr, wl, gam, yh = state[:7]
+    lam1, lam2, k1, k2, h, psi, vs, kappa = g
+    gr, gr_a, gl, gl_a, eta, eta_a, px, vx, ax, py, vy, ay, dist_r, dist_l = sig
+    r_, b_, c_, m11, m12, skew_k, r, b, q1, q2, skew_true_k, c_k, g_k, big, small, det = k
     # controller (model "est", no slip knowledge)
-    r_, b_, c_ = p[EST + R], p[EST + B], p[EST + C]
     c, s = np.cos(th), np.sin(th)
     th_d = r_ * (wr - wl) / (2 * b_)
     fw = r_ * (wr + wl) / 2
@@ -207,26 +290,19 @@ def _derivative(t, state, p, g):
     s1, s2 = wr - vc1, wl - vc2
     s_sq = s1**2 + s2**2
     y_d = psi * _dead_zone(s_sq, kappa)
-    m11, m12 = _mass(p, EST)
-    skew = p[EST + M_G] * p[EST + A] * r_**2 / (2 * b_) * th_d
+    skew = skew_k * th_d
     d_gain = yh / np.sqrt(s_sq + kappa**2)
     tau_r = -k1 * s1 + m11 * vc1_d + m12 * vc2_d + skew * vc2 - d_gain * s1
     tau_l = -k2 * s2 + m12 * vc1_d + m11 * vc2_d - skew * vc1 - d_gain * s2
     # plant (true robot, with slips and disturbance)
-    m_g, a, b, r = p[ROBOT + M_G], p[ROBOT + A], p[ROBOT + B], p[ROBOT + R]
     fwd = r * (wr + wl) / 2 + (gr + gl) / 2
     yaw = (r * (wr - wl) + gr - gl) / (2 * b)
-    yaw_inertia = r / (4 * b**2) * (p[ROBOT + I_G] + 2 * p[ROBOT + I_D])
-    q1 = m_g * r / 4 * (1 + a**2 / b**2) + yaw_inertia
-    q2 = m_g * r / 4 * (1 - a**2 / b**2) - yaw_inertia
-    skew_true = m_g * a * r**2 / (2 * b) * yaw  # B(v)v and Ω v together
-    c_term = m_g * r / 2 * yaw * eta
-    g_term = m_g * a * r / (2 * b) * eta_a
-    n_r = tau_r - _disturbance(p, t, 0) - skew_true * wl - q1 * gr_a - q2 * gl_a
-    n_l = tau_l - _disturbance(p, t, 1) + skew_true * wr - q2 * gr_a - q1 * gl_a
+    skew_true = skew_true_k * yaw  # B(v)v and Ω v together
+    c_term = c_k * yaw * eta
+    g_term = g_k * eta_a
+    n_r = tau_r - dist_r - skew_true * wl - q1 * gr_a - q2 * gl_a
+    n_l = tau_l - dist_l + skew_true * wr - q2 * gr_a - q1 * gl_a
     n_r, n_l = n_r - c_term - g_term, n_l - c_term + g_term
-    big, small = _mass(p, ROBOT)
-    det = big**2 - small**2
     return (
         fwd * c - eta * s,
         fwd * s + eta * c,
@@ -238,6 +314,14 @@ def _derivative(t, state, p, g):
         e_sq,
         tau_r**2 + tau_l**2,
     )
+
+
+@_scalar
+def _derivative(t, state, p, g):
+    """Closed-loop rates of the 9-tuple state at t, as a 9-tuple (numpy_model.derivative):
+    the full form, every signal's sine and the robots' constants computed anew."""
+    sn, cs = _sin_cos(_arguments(p, t, True))
+    return _rates(state, _signals(p, t, sn, cs), _constants(p), g)
 
 
 @_scalar
@@ -276,6 +360,61 @@ def _rollout_kernel(table, gains, dt, n_steps):
         y = (p[POSE0], p[POSE0 + 1], p[POSE0 + 2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         for k in range(n_steps):
             y = _rk4_step(k * dt, y, p, gains, dt)
+        for j in range(9):
+            out[j, i] = y[j]
+    return out
+
+
+@_scalar
+def _rotated(sn, cs, rotation):
+    """The sines and cosines of 7 angles plus the rotation's, by angle addition."""
+    rs, rc = rotation
+    return (
+        (
+            sn[0] * rc[0] + cs[0] * rs[0], sn[1] * rc[1] + cs[1] * rs[1],
+            sn[2] * rc[2] + cs[2] * rs[2], sn[3] * rc[3] + cs[3] * rs[3],
+            sn[4] * rc[4] + cs[4] * rs[4], sn[5] * rc[5] + cs[5] * rs[5],
+            sn[6] * rc[6] + cs[6] * rs[6],
+        ),
+        (
+            cs[0] * rc[0] - sn[0] * rs[0], cs[1] * rc[1] - sn[1] * rs[1],
+            cs[2] * rc[2] - sn[2] * rs[2], cs[3] * rc[3] - sn[3] * rs[3],
+            cs[4] * rc[4] - sn[4] * rs[4], cs[5] * rc[5] - sn[5] * rs[5],
+            cs[6] * rc[6] - sn[6] * rs[6],
+        ),
+    )  # fmt: skip
+
+
+@_scalar
+def _lean_step(t, y, p, k, g, dt, sn, cs, half, full):
+    """One RK4 step of dt s from (t, y), the sinusoids' sines and cosines at t given and
+    rotated by `half` and `full` (ω·dt/2, ω·dt) to the later nodes; the next state and
+    the sines and cosines at t + dt."""
+    middle, end = _rotated(sn, cs, half), _rotated(sn, cs, full)
+    at_start = _signals(p, t, sn, cs)
+    at_middle = _signals(p, t + dt / 2, middle[0], middle[1])
+    k1 = _rates(y, at_start, k, g)
+    k2 = _rates(_moved(y, k1, dt / 2), at_middle, k, g)
+    k3 = _rates(_moved(y, k2, dt / 2), at_middle, k, g)
+    k4 = _rates(_moved(y, k3, dt), _signals(p, t + dt, end[0], end[1]), k, g)
+    return _moved(y, _moved(_moved(_moved(k1, k2, 2.0), k3, 2.0), k4, 1.0), dt / 6), end
+
+
+@_parallel
+def _lean_kernel(table, gains, dt, n_steps):
+    """`rollout(..., lean=True)` compiled: the scenarios across the cores, each on scalar
+    locals, its constants and rotations computed once."""
+    n = table.shape[0]
+    out = np.empty((9, n))
+    for i in numba.prange(n):
+        p = table[i]
+        k = _constants(p)
+        half, full = _sin_cos(_arguments(p, dt / 2, False)), _sin_cos(_arguments(p, dt, False))
+        y = (p[POSE0], p[POSE0 + 1], p[POSE0 + 2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        for start in range(0, n_steps, BLOCK_STEPS):
+            sn, cs = _sin_cos(_arguments(p, start * dt, True))
+            for step in range(start, min(start + BLOCK_STEPS, n_steps)):
+                y, (sn, cs) = _lean_step(step * dt, y, p, k, gains, dt, sn, cs, half, full)
         for j in range(9):
             out[j, i] = y[j]
     return out

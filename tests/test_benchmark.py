@@ -13,14 +13,6 @@ FIELDS = {
     "gradient": [
         "batch",
         "forward_s",
-        "forward_mode_s",
-        "forward_mode_ratio",
-        "reverse_s",
-        "reverse_ratio",
-    ],
-    "gradient_part_loops": [
-        "batch",
-        "forward_s",
         "reverse_s",
         "reverse_ratio",
         "reverse_compile_s",
@@ -37,6 +29,15 @@ FIELDS = {
         "batch",
         "steps_per_s",
         "jax_over_numba",
+        "compile_s",
+        "max_rel_diff_vs_jax",
+        "agrees",
+        "compared",
+    ],
+    "numba_lean": [
+        "batch",
+        "steps_per_s",
+        "jax_over_numba_lean",
         "compile_s",
         "max_rel_diff_vs_jax",
         "agrees",
@@ -85,10 +86,10 @@ def test_quick_benchmark_fields_and_agreement(tmp_path):
     assert "JAX / NumPy" in proc.stdout
     result = json.loads(out.read_text())
     if not numba_installed:  # the table says so, the JSON says how to install it
-        assert "pip install" in result["numba"]["missing"]
-        assert "Numba baseline left out" in proc.stdout
+        assert all("pip install" in result[k]["missing"] for k in ("numba", "numba_lean"))
+        assert "Numba baseline (lean) left out" in proc.stdout
     for section, fields in FIELDS.items():
-        if section == "numba" and not numba_installed:
+        if section.startswith("numba") and not numba_installed:
             continue
         rows = result[section] if isinstance(result[section], list) else [result[section]]
         for row in rows:
@@ -98,15 +99,18 @@ def test_quick_benchmark_fields_and_agreement(tmp_path):
     # baselines do equal work: same numbers as the JAX rollout
     assert all(r["agrees"] for r in result["numpy"]), result["numpy"]
     if numba_installed:
-        assert "JAX / Numba" in proc.stdout
+        assert "JAX / Numba full" in proc.stdout and "JAX / Numba lean" in proc.stdout
         batches = [r["batch"] for r in result["forward"] if r["dtype"] == "float64"]
-        assert [r["batch"] for r in result["numba"]] == batches
-        assert all(r["agrees"] for r in result["numba"]), result["numba"]
+        for form in ("numba", "numba_lean"):
+            assert [r["batch"] for r in result[form]] == batches
+            assert all(r["agrees"] for r in result[form]), result[form]
     ivp = result["solve_ivp"]
     assert ivp["rtol"] is not None and ivp["paper_error_rel_to_fine"] < 1e-4
     assert ivp["jax_paper_error_rel_to_fine_at_dt"] < 1e-4
     assert ivp["max_rel_diff_vs_fine_jax"] < 1e-3
-    grads = result["gradient_part_loops"]
+    assert result["gradient_part_loops"] == {"skipped": "measured in the full run only"}
+    assert "[per-op loops] gradients: measured in the full run only" in proc.stdout
+    grads = result["gradient"]
     assert grads["reverse_vs_forward_mode_max_rel"] < 1e-8
     assert grads["float32_loss_rel_diff"] < 1e-3
     assert result["flops"]["per_step_per_scenario"] > 100

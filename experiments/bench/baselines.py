@@ -1,7 +1,8 @@
 """The baselines on the same model and scenarios, each checked against the JAX costs: the
 hand-written NumPy model of `experiments.numpy_model` (batch vectorised, a Python loop over
 RK4 steps), the same loop compiled by Numba in `experiments.numba_model` (scalar code, the
-scenarios across the cores) and `scipy.integrate.solve_ivp` (DOP853) per scenario at
+scenarios across the cores; its full form, a direct port, and its lean one, what a user
+after speed writes) and `scipy.integrate.solve_ivp` (DOP853) per scenario at
 matched accuracy."""
 
 import time
@@ -62,8 +63,9 @@ def baseline_row(name, batch, steps, wall, final, costs, jax_rate) -> dict:
     }
 
 
-def numba_rollout(table, gains, dt, n_steps) -> tuple[float, float, object]:
-    """(first call s, best of REPEATS s, final state) of the Numba baseline.
+def numba_rollout(table, gains, dt, n_steps, lean) -> tuple[float, float, object]:
+    """(first call s, best of REPEATS s, final state) of the Numba baseline, in its lean
+    form or its full one (`numba_model.rollout`).
 
     The first call takes one RK4 step: on the first batch it compiles the kernel (or
     loads it from Numba's on-disk cache), later it costs next to nothing.
@@ -71,9 +73,9 @@ def numba_rollout(table, gains, dt, n_steps) -> tuple[float, float, object]:
     from experiments import numba_model as nb  # here: numba loads only where it is timed
 
     start = time.perf_counter()
-    nb.rollout(table, gains, dt, 1)
+    nb.rollout(table, gains, dt, 1, lean)
     first_s = time.perf_counter() - start
-    wall, final = best_of(REPEATS, nb.rollout, table, gains, dt, n_steps)
+    wall, final = best_of(REPEATS, nb.rollout, table, gains, dt, n_steps, lean)
     return first_s, wall, final
 
 
@@ -94,9 +96,10 @@ def numpy_rows(key, flat_gains, dt, n_steps, costs64, forward) -> list[dict]:
     return rows
 
 
-def numba_rows(key, batches, flat_gains, dt, n_steps, costs64, forward):
-    """The Numba baseline at every batch size (rows as `numpy_rows`', with its first
-    call's time), or what to install where numba is missing."""
+def numba_rows(key, batches, flat_gains, dt, n_steps, costs64, forward, lean=False):
+    """The Numba baseline, full or lean (`numba_model.rollout`), at every batch size (rows
+    as `numpy_rows`', with its first call's time), or what to install where numba is
+    missing."""
     from experiments import numba_model as nb
 
     if not nb.available():
@@ -104,11 +107,12 @@ def numba_rows(key, batches, flat_gains, dt, n_steps, costs64, forward):
     rows = []
     for batch in batches:
         table = nb.parameter_table(nm.scenario_arrays(w.sample_scenarios(key, batch)))
-        first_s, wall, final = numba_rollout(table, flat_gains, dt, n_steps)
+        first_s, wall, final = numba_rollout(table, flat_gains, dt, n_steps, lean)
         rate = float64_rate(forward, batch)
-        row = baseline_row("numba", batch, batch * n_steps, wall, final, costs64[batch], rate)
+        name = "numba_lean" if lean else "numba"
+        row = baseline_row(name, batch, batch * n_steps, wall, final, costs64[batch], rate)
         rows.append(row | {"compile_s": first_s})
-        print(f"numba batch {batch}: {rows[-1]}")
+        print(f"{name} batch {batch}: {rows[-1]}")
     return rows
 
 

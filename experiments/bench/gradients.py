@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import wmrjax as w
-from experiments.bench.timing import SIZES, cast, timed
+from experiments.bench.timing import REPEATS, SIZES, cast, timed
 
 
 def gradients(size: str) -> dict:
@@ -22,7 +22,9 @@ def gradients(size: str) -> dict:
     def mean_loss(v, s):
         return jnp.mean(w.tracking_cost_batch(space.to_params(v), s, t_final=t_final).loss)
 
-    f_compile, f_run, loss64 = timed(mean_loss, theta, scenarios)
+    # the forward pass, the ratios' denominator, at its best of REPEATS: a single run of
+    # the quick size's short rollout is mostly its first dispatch
+    f_compile, f_run, loss64 = timed(mean_loss, theta, scenarios, repeats=REPEATS)
     j_compile, j_run, grad_fwd = timed(jax.jacfwd(mean_loss), theta, scenarios)
     out = {
         "batch": batch,

@@ -149,9 +149,10 @@ def flops_result(gains, scenario, dt, forward) -> tuple[dict, dict]:
     }, cost
 
 
-def roofline_result(cost, forward, numba) -> dict:
+def roofline_result(cost, forward, numba: list) -> dict:
     """The "roofline" section: `roofline`, and one RK4 step's bounds from `step_cost`'s
-    counts against the best float64 forward rate (and Numba's, given its rows)."""
+    counts against the best float64 forward rate (and the best of the Numba rows, where
+    there are any)."""
     measured = roofline()
     flops = cost["flops"]
     best_rate = max(r["steps_per_s"] for r in forward if r["dtype"] == "float64")
@@ -163,7 +164,7 @@ def roofline_result(cost, forward, numba) -> dict:
         "step_fma_bound_ns": flops / 2 * measured["fma_ns"],
         "jax_step_ns_per_core": cores / best_rate * 1e9,
     }
-    if isinstance(numba, list):
+    if numba:
         best_numba = max(r["steps_per_s"] for r in numba)
         measured["numba_step_ns_per_core"] = cores / best_numba * 1e9
     return measured
