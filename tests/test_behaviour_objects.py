@@ -83,7 +83,7 @@ def test_names_and_objects_share_one_compiled_rollout_and_its_costs():
             lambda: by_name({"saturation": "soft"}),
             r"saturation must be one of \['hard', 'smooth'\]",
         ),
-        (lambda: GradMode.of("sideways"), r"grad_mode must be one of \['fwd', 'rev'\]"),
+        (lambda: GradMode.of("sideways"), r"grad_mode must be one of \['auto', 'fwd', 'rev'\]"),
     ],
     ids=["layers", "adaptation", "law", "fl law", "wrong kind", "plant", "saturation", "grad"],
 )
@@ -147,7 +147,7 @@ def test_the_registry_lists_the_names_and_builds_the_objects():
     assert sorted(SPACES) == ["broad", "knots", "paper_box"]
     parser = optimize.build_parser()
     (grad_mode,) = [a for a in parser._actions if a.dest == "grad_mode"]
-    assert list(grad_mode.choices) == list(GradMode.named()) == ["rev", "fwd"]
+    assert list(grad_mode.choices) == list(GradMode.named()) == ["rev", "fwd", "auto"]
 
 
 def test_a_class_declared_with_a_name_is_that_name_everywhere(monkeypatch):
@@ -201,3 +201,30 @@ def test_the_gradient_modes_are_objects_with_the_same_gradient():
     (v_fwd, aux), g_fwd = loss_and_grad(None, ForwardMode(), loss)(theta, batch)
     assert v_rev == v_fwd and aux["value"] == v_fwd
     np.testing.assert_allclose(g_fwd, g_rev, rtol=1e-14)
+
+
+def test_the_automatic_mode_is_forward_for_few_parameters_and_reverse_for_many():
+    from tuning.gradient import FORWARD_MODE_MAX_PARAMS, AutoMode, grad_mode_line
+
+    few, many = FORWARD_MODE_MAX_PARAMS, FORWARD_MODE_MAX_PARAMS + 1
+    assert GradMode.of("auto") == AutoMode()
+    assert AutoMode().for_size(few) == ForwardMode() and AutoMode().for_size(many) == ReverseMode()
+    assert ReverseMode().for_size(few) == ReverseMode()  # an explicit mode stays itself
+
+    def loss(theta, batch):  # which mode ran shows in the jaxpr: jvp or transpose
+        value = jnp.sum(batch * jnp.sin(theta) ** 2)
+        return value, value
+
+    for n, expected in ((few, ForwardMode()), (many, ReverseMode())):
+        theta, batch = jnp.linspace(-1.0, 1.0, n), jnp.arange(1.0, n + 1)
+        (value, _), grad = jax.jit(loss_and_grad(None, "auto", loss))(theta, batch)
+        (value_e, _), grad_e = jax.jit(loss_and_grad(None, expected, loss))(theta, batch)
+        assert value == value_e
+        np.testing.assert_array_equal(grad, grad_e)
+        program = str(jax.make_jaxpr(loss_and_grad(None, "auto", loss))(theta, batch))
+        assert program == str(jax.make_jaxpr(loss_and_grad(None, expected, loss))(theta, batch))
+    assert grad_mode_line("auto", 8) == (
+        f"gradient: forward mode (--grad-mode auto: forward mode up to "
+        f"{FORWARD_MODE_MAX_PARAMS} parameters, reverse above; 8 here)"
+    )
+    assert grad_mode_line("rev", 8) == "gradient: reverse mode (--grad-mode rev)"

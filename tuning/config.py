@@ -91,10 +91,11 @@ class OptimizerConfig:
         "iterate",
     )
     grad_mode: str = option(
-        "fwd",
-        "reverse or forward-mode gradient (forward: one tangent per parameter, no memory for "
-        "the horizon; docs/performance.md)",
-        choices=("rev", "fwd"),
+        "auto",
+        "how the gradient is taken: rev (reverse mode), fwd (forward mode, one tangent per "
+        "parameter), auto (forward mode for few parameters, reverse mode otherwise, the "
+        "faster of the two as measured; the log says which; docs/performance.md)",
+        choices=("rev", "fwd", "auto"),
     )
 
 

@@ -1,5 +1,6 @@
 """Gradient tuner: optax Adam on the parameter space's coordinates (log-gains), robust to
-cliffs in the loss, with the gradient by reverse or forward mode (`GradMode`)."""
+cliffs in the loss, with the gradient by reverse or forward mode (`GradMode`), or by the
+rule that picks one of them from the parameter count (`AutoMode`, the default)."""
 
 import abc
 import dataclasses
@@ -15,14 +16,22 @@ from tuning.tuner import Method, StepInfo
 from wmrjax._infra.devices import replicate
 from wmrjax._infra.named import Named
 
+# the most parameters for which forward mode is the faster one; reverse mode above
+# (docs/performance.md, "2026-12-25: the gradient mode by rule")
+FORWARD_MODE_MAX_PARAMS = 8
+
 
 class GradMode(Named, option="grad_mode"):
     """How the tuner differentiates its loss; subclass it as a `@dataclass(frozen=True)`.
-    `GradMode.of(name)` makes a named one ("rev", "fwd": `--grad-mode`)."""
+    `GradMode.of(name)` makes a named one ("auto", "rev", "fwd": `--grad-mode`)."""
 
     @abc.abstractmethod
     def value_and_grad(self, loss):
         """(theta, batch) -> ((value, aux), gradient) for loss: (theta, batch) -> (value, aux)."""
+
+    def for_size(self, n_params: int) -> "GradMode":
+        """The mode that differentiates a loss of `n_params` parameters: this one."""
+        return self
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,6 +57,37 @@ class ForwardMode(GradMode, name="fwd"):
             return aux, grad
 
         return forward
+
+
+@dataclasses.dataclass(frozen=True)
+class AutoMode(GradMode, name="auto"):
+    """Forward mode for at most `FORWARD_MODE_MAX_PARAMS` parameters, reverse mode for more:
+    the faster of the two at the tuner's batch sizes, as measured (docs/performance.md,
+    "2026-12-25: the gradient mode by rule")."""
+
+    def for_size(self, n_params: int) -> GradMode:
+        return ForwardMode() if n_params <= FORWARD_MODE_MAX_PARAMS else ReverseMode()
+
+    def value_and_grad(self, loss):
+        def by_size(theta, batch):
+            return self.for_size(theta.size).value_and_grad(loss)(theta, batch)
+
+        return by_size
+
+
+def grad_mode_line(grad_mode: GradMode | str, n_params: int) -> str:
+    """What the log says of the gradient: the mode used for `n_params` parameters, and why."""
+    grad_mode = GradMode.of(grad_mode)
+    used = grad_mode.for_size(n_params)
+    kind = {ForwardMode: "forward mode", ReverseMode: "reverse mode"}.get(type(used), repr(used))
+    if isinstance(grad_mode, AutoMode):
+        why = (
+            f"--grad-mode auto: forward mode up to {FORWARD_MODE_MAX_PARAMS} parameters, "
+            f"reverse above; {n_params} here"
+        )
+    else:
+        why = f"--grad-mode {grad_mode.shorthand() or repr(grad_mode)}"
+    return f"gradient: {kind} ({why})"
 
 
 def make_optimizer(
@@ -87,7 +127,7 @@ def gradient_method(
     box: tuple | None,
     decay_steps: int,
     lr_final: float = 1.0,
-    grad_mode: GradMode | str = ReverseMode(),
+    grad_mode: GradMode | str = AutoMode(),
     max_bad_steps: int = 1000,
     average_from: int | None = None,
     adversary: Adversary | None = None,
@@ -111,7 +151,8 @@ def gradient_method(
     scenario left them, points0 at the start; batches then need their `index`.
     """
     optimizer = make_optimizer(learning_rate, clip_norm, max_bad_steps, decay_steps, lr_final)
-    grad_mode = GradMode.of(grad_mode)  # a bad name fails here, not in the first step
+    # a bad name fails here, not in the first step
+    grad_mode = GradMode.of(grad_mode).for_size(objective.space.size)
 
     @jax.jit
     def update(theta, opt_state, batch, points):

@@ -23,6 +23,7 @@ from tuning.evaluation import (
     mean_of_defined,
     user_metrics,
 )
+from tuning.gradient import GradMode, grad_mode_line
 from tuning.harness import run
 from tuning.objective import batch_loss, reference_settings
 from tuning.outputs import write_history, write_json
@@ -152,6 +153,9 @@ def tune(
         fl_before = user_metrics(costs_of(params0, heldout, fl_objective))
         print(format_baseline(fl_before, names), flush=True)
 
+    grad_mode = GradMode.of(config.optimizer.grad_mode).for_size(space.size)
+    if config.method in ("gradient", "both"):
+        print(grad_mode_line(config.optimizer.grad_mode, space.size), flush=True)
     histories, finals, bests, archives = {}, {}, {}, {}
     for method, iterations in methods(config, objective, box, pool, ranges):
         theta, history, best, archive = run(
@@ -250,6 +254,7 @@ def tune(
         "methods": results,
         "comparison": comparison,
         "wall_time_s": time.perf_counter() - started,
+        "grad_mode": grad_mode.shorthand(),  # the gradient tuner's, --grad-mode auto resolved
         "versions": {
             "python": platform.python_version(),
             "jax": jax.__version__,
