@@ -17,14 +17,14 @@ batch = w.sample_scenarios(jax.random.PRNGKey(4), 5)  # 5: padded to a multiple 
 costs = w.tracking_cost_batch(w.Gains.paper(), batch, t_final=0.5)
 traj = w.simulate_batch(w.Gains.paper(), batch, t_final=0.05)
 from wmrjax._infra import devices
-devices.CPU_CHUNK = 2  # 11 scenarios: each device's share of 4 in 2 chunks of 2 (1 padding)
 eleven = w.sample_scenarios(jax.random.PRNGKey(5), 11)
 def eleven_loss(g, b):
     return w.tracking_cost_batch(g, b, t_final=0.5).loss.mean()
+# 1 device: the reference, in one pass; 3 devices: each device's share of 4 in 2 chunks
+# of 2 (1 padding), under a shard_map (chunks on one device: the in-process tests below)
+devices.CPU_CHUNK = 2 if {devices} > 1 else 10**9
 if {devices} > 1:
     assert "shard_map" in str(jax.make_jaxpr(eleven_loss)(w.Gains.paper(), eleven))
-grad_chunked = jax.jit(jax.grad(eleven_loss))(w.Gains.paper(), eleven)
-devices.CPU_CHUNK = 10**9
 grad_eleven = jax.jit(jax.grad(eleven_loss))(w.Gains.paper(), eleven)
 import optax
 from wmrjax.search.scenario_space import paper_box
@@ -36,7 +36,6 @@ search = gradient_search(ascent, adam, paper_box(), jax.random.PRNGKey(6), 9, 3,
 print(json.dumps({{
     "devices": len(jax.devices()),
     "loss": costs.loss.tolist(),
-    "grad_chunked": [float(x) for leaf in grad_chunked for x in jax.numpy.ravel(leaf)],
     "grad_eleven": [float(x) for leaf in grad_eleven for x in jax.numpy.ravel(leaf)],
     "pose": traj.pose[:, -1].tolist(),
     "ascent": search.values.tolist(),
@@ -57,8 +56,7 @@ def test_sharded_batch_equals_unsharded():
     for field in ("loss", "pose", "ascent"):
         np.testing.assert_allclose(three[field], one[field], rtol=1e-12, atol=1e-12)
     assert one["ascent_compiles"] == three["ascent_compiles"] == 1  # its outputs replicated
-    for run in (one, three):  # in chunks (3 devices: a shard_map), against one pass
-        np.testing.assert_allclose(run["grad_chunked"], one["grad_eleven"], rtol=1e-12, atol=1e-12)
+    # in chunks over 3 devices (a shard_map), against one pass on one
     np.testing.assert_allclose(three["grad_eleven"], one["grad_eleven"], rtol=1e-12, atol=1e-12)
 
 
