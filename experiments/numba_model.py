@@ -10,8 +10,9 @@ shares no code with wmrjax. It is scalar code: every scenario runs on one core
 with no SIMD across the batch (the cores share the batch).
 
 It comes in two forms, one closed-loop law (`_rates`) fed two ways. The full form
-is a direct port of the model: at every RK4 node it evaluates every sinusoid's sine
-and cosine and the robots' constants (mass matrices, inertias). The lean form is
+is a direct port of the model: its source evaluates, at every RK4 node, every
+sinusoid's sine and cosine and the robots' constants (mass matrices, inertias;
+LLVM may hoist some of these). The lean form is
 what a user after speed writes: the constants once per scenario, and the sines and
 cosines advanced from node to node by angle addition, evaluated exactly every
 `BLOCK_STEPS` steps, as wmrjax itself computes them (`wmrjax.model.signals`).
@@ -82,12 +83,20 @@ def available() -> bool:
 
 
 def _scalar(fn):
-    """fn compiled by Numba, in float64 with IEEE semantics (no fastmath); Python without Numba."""
+    """fn compiled by Numba, in float64 with IEEE semantics (no fastmath), and inlined into
+    its callers (without it, the calls between these small functions cost the full form
+    a quarter of its speed: docs/performance.md); Python without Numba."""
+    return fn if numba is None else numba.njit(fastmath=False, cache=True, inline="always")(fn)
+
+
+def _one_scenario(fn):
+    """As `_scalar`, but called, not inlined: a scenario's whole rollout, called once per
+    scenario from a `_parallel` loop (inlined there, it trips Numba's parallel analysis)."""
     return fn if numba is None else numba.njit(fastmath=False, cache=True)(fn)
 
 
 def _parallel(fn):
-    """As `_scalar`, with `numba.prange` loops run across the cores."""
+    """As `_one_scenario`, with `numba.prange` loops run across the cores."""
     return fn if numba is None else numba.njit(parallel=True, fastmath=False, cache=True)(fn)
 
 
@@ -247,13 +256,13 @@ def _constants(p):
 
 
 @_scalar
-def _rates(state, sig, k, g):
+def _rates(state, sig, consts, g):
     """Closed-loop rates of the 9-tuple state, as a 9-tuple (numpy_model.derivative), from
-    the `_signals` `sig` and the `_constants` `k`."""
+    the `_signals` `sig`, the `_constants` `consts` and the gains `g`."""
     x, yy, th, wr, wl, gam, yh = state[:7]
     lam1, lam2, k1, k2, h, psi, vs, kappa = g
     gr, gr_a, gl, gl_a, eta, eta_a, px, vx, ax, py, vy, ay, dist_r, dist_l = sig
-    r_, b_, c_, m11, m12, skew_k, r, b, q1, q2, skew_true_k, c_k, g_k, big, small, det = k
+    r_, b_, c_, m11, m12, skew_k, r, b, q1, q2, skew_true_k, c_k, g_k, big, small, det = consts
     # controller (model "est", no slip knowledge)
     c, s = np.cos(th), np.sin(th)
     th_d = r_ * (wr - wl) / (2 * b_)
@@ -320,7 +329,18 @@ def _rates(state, sig, k, g):
 def _derivative(t, state, p, g):
     """Closed-loop rates of the 9-tuple state at t, as a 9-tuple (numpy_model.derivative):
     the full form, every signal's sine and the robots' constants computed anew."""
-    sn, cs = _sin_cos(_arguments(p, t, True))
+    a = _arguments(p, t, True)
+    sn = (
+        np.sin(a[0]),
+        np.sin(a[1]),
+        np.sin(a[2]),
+        np.sin(a[3]),
+        np.sin(a[4]),
+        np.sin(a[5]),
+        np.sin(a[6]),
+    )
+    # the disturbance's cosines (3, 4) enter no signal: the full form skips them
+    cs = (np.cos(a[0]), np.cos(a[1]), np.cos(a[2]), 0.0, 0.0, np.cos(a[5]), np.cos(a[6]))
     return _rates(state, _signals(p, t, sn, cs), _constants(p), g)
 
 
@@ -350,16 +370,22 @@ def _rk4_step(t, y, p, g, dt):
     return _moved(y, _moved(_moved(_moved(k1, k2, 2.0), k3, 2.0), k4, 1.0), dt / 6)
 
 
+@_one_scenario
+def _full_rollout(p, gains, dt, n_steps):
+    """One scenario's final state, the full form."""
+    y = (p[POSE0], p[POSE0 + 1], p[POSE0 + 2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for k in range(n_steps):
+        y = _rk4_step(k * dt, y, p, gains, dt)
+    return y
+
+
 @_parallel
 def _rollout_kernel(table, gains, dt, n_steps):
     """`rollout` compiled: the scenarios across the cores, each on scalar locals."""
     n = table.shape[0]
     out = np.empty((9, n))
     for i in numba.prange(n):
-        p = table[i]
-        y = (p[POSE0], p[POSE0 + 1], p[POSE0 + 2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        for k in range(n_steps):
-            y = _rk4_step(k * dt, y, p, gains, dt)
+        y = _full_rollout(table[i], gains, dt, n_steps)
         for j in range(9):
             out[j, i] = y[j]
     return out
@@ -386,35 +412,42 @@ def _rotated(sn, cs, rotation):
 
 
 @_scalar
-def _lean_step(t, y, p, k, g, dt, sn, cs, half, full):
+def _lean_step(t, y, p, consts, g, dt, sn, cs, by_half, by_step):
     """One RK4 step of dt s from (t, y), the sinusoids' sines and cosines at t given and
-    rotated by `half` and `full` (ω·dt/2, ω·dt) to the later nodes; the next state and
-    the sines and cosines at t + dt."""
-    middle, end = _rotated(sn, cs, half), _rotated(sn, cs, full)
-    at_start = _signals(p, t, sn, cs)
+    rotated by `by_half` and `by_step` (those of ω·dt/2 and ω·dt) to the later nodes;
+    the next state, and the sines and cosines at t + dt."""
+    middle, end = _rotated(sn, cs, by_half), _rotated(sn, cs, by_step)
     at_middle = _signals(p, t + dt / 2, middle[0], middle[1])
-    k1 = _rates(y, at_start, k, g)
-    k2 = _rates(_moved(y, k1, dt / 2), at_middle, k, g)
-    k3 = _rates(_moved(y, k2, dt / 2), at_middle, k, g)
-    k4 = _rates(_moved(y, k3, dt), _signals(p, t + dt, end[0], end[1]), k, g)
+    k1 = _rates(y, _signals(p, t, sn, cs), consts, g)
+    k2 = _rates(_moved(y, k1, dt / 2), at_middle, consts, g)
+    k3 = _rates(_moved(y, k2, dt / 2), at_middle, consts, g)
+    k4 = _rates(_moved(y, k3, dt), _signals(p, t + dt, end[0], end[1]), consts, g)
     return _moved(y, _moved(_moved(_moved(k1, k2, 2.0), k3, 2.0), k4, 1.0), dt / 6), end
+
+
+@_one_scenario
+def _lean_rollout(p, gains, dt, n_steps):
+    """One scenario's final state, the lean form: its constants and rotations computed
+    once, its sines anew every block."""
+    consts = _constants(p)
+    by_half = _sin_cos(_arguments(p, dt / 2, False))
+    by_step = _sin_cos(_arguments(p, dt, False))
+    y = (p[POSE0], p[POSE0 + 1], p[POSE0 + 2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for start in range(0, n_steps, BLOCK_STEPS):
+        sn, cs = _sin_cos(_arguments(p, start * dt, True))
+        for step in range(start, min(start + BLOCK_STEPS, n_steps)):
+            y, (sn, cs) = _lean_step(step * dt, y, p, consts, gains, dt, sn, cs, by_half, by_step)
+    return y
 
 
 @_parallel
 def _lean_kernel(table, gains, dt, n_steps):
     """`rollout(..., lean=True)` compiled: the scenarios across the cores, each on scalar
-    locals, its constants and rotations computed once."""
+    locals."""
     n = table.shape[0]
     out = np.empty((9, n))
     for i in numba.prange(n):
-        p = table[i]
-        k = _constants(p)
-        half, full = _sin_cos(_arguments(p, dt / 2, False)), _sin_cos(_arguments(p, dt, False))
-        y = (p[POSE0], p[POSE0 + 1], p[POSE0 + 2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        for start in range(0, n_steps, BLOCK_STEPS):
-            sn, cs = _sin_cos(_arguments(p, start * dt, True))
-            for step in range(start, min(start + BLOCK_STEPS, n_steps)):
-                y, (sn, cs) = _lean_step(step * dt, y, p, k, gains, dt, sn, cs, half, full)
+        y = _lean_rollout(table[i], gains, dt, n_steps)
         for j in range(9):
             out[j, i] = y[j]
     return out
