@@ -12,20 +12,21 @@ forward throughput of `tracking_cost_batch` in scenario-steps/s (RK4 steps ×
 scenarios; best of 3 runs after compiling) at several batch sizes in float64
 and float32; the reverse- and forward-mode gradient of the batch-mean loss
 w.r.t. the gains (time, ratio to the forward pass, XLA's memory estimate);
+forward against reverse mode by parameter count, where `--grad-mode auto`'s
+rule comes from (`experiments.bench.gradients.mode_rule`, full run only);
 compile times; the baselines on the same model and scenarios: the hand-written
-NumPy model of
-`experiments.numpy_model` (batch vectorised, a Python loop over RK4 steps), the
-same loop compiled by Numba in `experiments.numba_model` (scalar code, the
-scenarios across the cores), in its full form (a direct port of the model) and
-its lean one (the robots' constants once per scenario, the sinusoids by angle
-addition, as wmrjax computes them; at every batch size, best of 3 after a first
-call that compiles) and `scipy.integrate.solve_ivp` (DOP853) per scenario at matched
-accuracy, each checked against the JAX costs; the FLOP and transcendental counts
-of one RK4 step (XLA cost analysis) against the machine's peak; a roofline:
-the measured cost, on one core, of one float64 sin and of one FMA per array
-element (`experiments.bench.roofline`), and what they make of one RK4 step's counts; and the
-speed-up from the second core (a subprocess with one device). It prints a
-table and writes JSON.
+NumPy model of `experiments.numpy_model` (batch vectorised, a Python loop over
+RK4 steps), the same loop compiled by Numba in `experiments.numba_model`
+(scalar code, the scenarios across the cores) in its full form (a direct port
+of the model) and its lean one (the robots' constants once per scenario, the
+sinusoids by angle addition, as wmrjax computes them; each at every batch size,
+best of 3 after a first call that compiles), and `scipy.integrate.solve_ivp`
+(DOP853) per scenario at matched accuracy, each checked against the JAX costs;
+the FLOP and transcendental counts of one RK4 step (XLA cost analysis) against
+the machine's peak; a roofline: the measured cost, on one core, of one float64
+sin and of one FMA per array element (`experiments.bench.roofline`), and what
+they make of one RK4 step's counts; and the speed-up from the second core (a
+subprocess with one device). It prints a table and writes JSON.
 """
 
 import argparse
@@ -36,9 +37,9 @@ import subprocess
 import sys
 import time
 
-from experiments.bench.baselines import numba_rows, numpy_rows, solve_ivp_result
+from experiments.bench.baselines import numba_key, numba_rows, numpy_rows, solve_ivp_result
 from experiments.bench.forward import float64_rate, forward_one_device, forward_rows
-from experiments.bench.gradients import gradients
+from experiments.bench.gradients import gradients, mode_rule
 from experiments.bench.roofline import flops_result, roofline_result
 from experiments.bench.timing import SIZES
 from wmrjax._infra.devices import configure_cpu
@@ -102,9 +103,10 @@ def run(size: str) -> dict:
     else:
         result["gradient_part_loops"] = {"skipped": "measured in the full run only"}
     print("gradient, one dispatch per operation:", result["gradient_part_loops"])
+    result["grad_mode_rule"] = mode_rule(size)
     result["numpy"] = numpy_rows(key, flat_gains, dt, n_steps, costs64, forward)
-    for name, lean in (("numba", False), ("numba_lean", True)):
-        result[name] = numba_rows(
+    for lean in (False, True):
+        result[numba_key(lean)] = numba_rows(
             key, cfg["batches"], flat_gains, dt, n_steps, costs64, forward, lean
         )
     result["solve_ivp"] = solve_ivp_result(
@@ -112,9 +114,8 @@ def run(size: str) -> dict:
     )
     print("solve_ivp:", result["solve_ivp"])
     result["flops"], cost = flops_result(gains, w.paper_scenario(), dt, forward)
-    numba_forms = [
-        r for k in ("numba", "numba_lean") if isinstance(result[k], list) for r in result[k]
-    ]
+    numba_forms = [result[numba_key(lean)] for lean in (False, True)]  # a dict where missing
+    numba_forms = [r for rows in numba_forms if isinstance(rows, list) for r in rows]
     result["roofline"] = roofline_result(cost, forward, numba_forms)
     print("roofline:", result["roofline"])
     batch = 1024
@@ -155,7 +156,8 @@ def table(result: dict) -> str:
     for r in result["numpy"]:
         row(f"NumPy float64 batch {r['batch']} (steps/s)", f"{r['steps_per_s']:.3g}")
         row(f"  JAX / NumPy at batch {r['batch']}", f"{r['jax_over_numpy']:.1f}×")
-    for key, form in (("numba", "full"), ("numba_lean", "lean")):
+    for lean, form in ((False, "full"), (True, "lean")):
+        key = numba_key(lean)
         if "missing" in result[key]:
             lines.append(f"Numba baseline ({form}) left out: {result[key]['missing']}")
             continue
@@ -184,6 +186,20 @@ def table(result: dict) -> str:
         row(f"[{label}] forward-mode gradient, 8 tangents (s)", f"{g['forward_mode_s']:.2f}")
         row("  / forward", f"{g['forward_mode_ratio']:.2f}×")
         row("  compile (s)", f"{g['forward_mode_compile_s']:.1f}")
+    rule = result["grad_mode_rule"]
+    if "skipped" in rule:
+        lines.append(f"gradient mode by parameter count: {rule['skipped']}")
+    else:
+        for r in rule["rows"]:
+            row(
+                f"tuning s, fwd / rev, batch {r['batch']}, {r['n']} parameters",
+                f"{r['fwd_tuning_s'] / r['rev_tuning_s']:.2f} ({r['rule']}"
+                f"{'' if r['rule'] == r['faster'] else ', not the faster'})",
+            )
+        lines.append(
+            f"  (tuning s: compile + {rule['iterations']} steps; the rule: fwd up to "
+            f"{rule['forward_mode_max_params']} parameters)"
+        )
     g = result["gradient"]
     f64 = [r for r in result["forward"] if r["dtype"] == "float64"]
     row(f"compile forward, float64 batch {f64[-1]['batch']} (s)", f"{f64[-1]['compile_s']:.1f}")
@@ -204,8 +220,8 @@ def table(result: dict) -> str:
         f"{rf['step_sin_bound_ns']:.0f}, {rf['step_fma_bound_ns']:.0f}",
     )
     row("per RK4 step, JAX float64 best (ns per core)", f"{rf['jax_step_ns_per_core']:.0f}")
-    if "numba_step_ns_per_core" in rf:
-        row("per RK4 step, Numba best of both (ns per core)", f"{rf['numba_step_ns_per_core']:.0f}")
+    if "numba_best_step_ns_per_core" in rf:
+        row("per RK4 step, Numba best (ns per core)", f"{rf['numba_best_step_ns_per_core']:.0f}")
     d = result["devices"]
     row(f"second core: all / one device, batch {d['batch']}", f"{d['speedup']:.2f}×")
     lines += ["", f"peak: {fl['derivation']}", f"roofline: {rf['method']}"]

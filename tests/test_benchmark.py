@@ -110,6 +110,8 @@ def test_quick_benchmark_fields_and_agreement(tmp_path):
     assert ivp["max_rel_diff_vs_fine_jax"] < 1e-3
     assert result["gradient_part_loops"] == {"skipped": "measured in the full run only"}
     assert "[per-op loops] gradients: measured in the full run only" in proc.stdout
+    assert result["grad_mode_rule"] == {"skipped": "measured in the full run only"}
+    assert "gradient mode by parameter count: measured in the full run only" in proc.stdout
     grads = result["gradient"]
     assert grads["reverse_vs_forward_mode_max_rel"] < 1e-8
     assert grads["float32_loss_rel_diff"] < 1e-3

@@ -73,9 +73,9 @@ def numba_rollout(table, gains, dt, n_steps, lean) -> tuple[float, float, object
     from experiments import numba_model as nb  # here: numba loads only where it is timed
 
     start = time.perf_counter()
-    nb.rollout(table, gains, dt, 1, lean)
+    nb.rollout(table, gains, dt, 1, lean=lean)
     first_s = time.perf_counter() - start
-    wall, final = best_of(REPEATS, nb.rollout, table, gains, dt, n_steps, lean)
+    wall, final = best_of(REPEATS, lambda: nb.rollout(table, gains, dt, n_steps, lean=lean))
     return first_s, wall, final
 
 
@@ -96,6 +96,11 @@ def numpy_rows(key, flat_gains, dt, n_steps, costs64, forward) -> list[dict]:
     return rows
 
 
+def numba_key(lean: bool) -> str:
+    """The benchmark's key of the Numba rows of one form: "numba" (full) or "numba_lean"."""
+    return "numba_lean" if lean else "numba"
+
+
 def numba_rows(key, batches, flat_gains, dt, n_steps, costs64, forward, lean=False):
     """The Numba baseline, full or lean (`numba_model.rollout`), at every batch size (rows
     as `numpy_rows`', with its first call's time), or what to install where numba is
@@ -109,7 +114,7 @@ def numba_rows(key, batches, flat_gains, dt, n_steps, costs64, forward, lean=Fal
         table = nb.parameter_table(nm.scenario_arrays(w.sample_scenarios(key, batch)))
         first_s, wall, final = numba_rollout(table, flat_gains, dt, n_steps, lean)
         rate = float64_rate(forward, batch)
-        name = "numba_lean" if lean else "numba"
+        name = numba_key(lean)
         row = baseline_row(name, batch, batch * n_steps, wall, final, costs64[batch], rate)
         rows.append(row | {"compile_s": first_s})
         print(f"{name} batch {batch}: {rows[-1]}")

@@ -57,3 +57,61 @@ def gradients(size: str) -> dict:
         ),
     }
     return out
+
+
+MODE_RULE_BATCHES = (8, 64)  # the tuner's training batch, and a large one
+MODE_RULE_SIZES = (2, 4, 6, 8, 16)  # parameters
+
+
+def mode_rule(size: str) -> dict:
+    """Forward mode against reverse mode by parameter count, where `--grad-mode auto`'s rule
+    (`tuning.gradient.FORWARD_MODE_MAX_PARAMS`) comes from.
+
+    n parameters, replicated over the devices as the tuner places them, mapped to the 8
+    gains by a fixed 8 × n matrix; the batch-mean loss at the run's horizon, differentiated
+    by the tuner's own `ForwardMode` and `ReverseMode`. Each row has both modes' compile
+    and run seconds (best of REPEATS) and their tuning time, compile + the default
+    iterations × run: what a cold default run waits for, the rule's criterion. Full run
+    only: the quick run's short rollouts would time dispatch."""
+    from tuning.config import OptimizerConfig
+    from tuning.gradient import (
+        FORWARD_MODE_MAX_PARAMS,
+        AutoMode,
+        ForwardMode,
+        ReverseMode,
+        loss_and_grad,
+    )
+    from wmrjax._infra.devices import replicate
+
+    if size != "full":
+        return {"skipped": "measured in the full run only"}
+    t_final, steps = SIZES[size]["t_final"], OptimizerConfig().iterations
+    space = w.gain_space()
+    base = space.to_vector(w.Gains.paper())
+    rows = []
+    for batch in MODE_RULE_BATCHES:
+        scenarios = w.sample_scenarios(jax.random.PRNGKey(0), batch)
+        for n in MODE_RULE_SIZES:
+            mixing = jnp.asarray(np.random.default_rng(n).normal(size=(8, n)) * 0.01)
+
+            def mean_loss(v, s, mixing=mixing):
+                params = space.to_params(base + mixing @ v)
+                value = jnp.mean(w.tracking_cost_batch(params, s, t_final=t_final).loss)
+                return value, value
+
+            theta = replicate(jnp.zeros(n))
+            row = {"batch": batch, "n": n}
+            for name, mode in (("fwd", ForwardMode()), ("rev", ReverseMode())):
+                compile_s, run_s, _ = timed(
+                    loss_and_grad(None, mode, mean_loss), theta, scenarios, repeats=REPEATS
+                )
+                row |= {
+                    f"{name}_compile_s": compile_s,
+                    f"{name}_s": run_s,
+                    f"{name}_tuning_s": compile_s + steps * run_s,
+                }
+            row["faster"] = "fwd" if row["fwd_tuning_s"] < row["rev_tuning_s"] else "rev"
+            row["rule"] = "fwd" if isinstance(AutoMode().for_size(n), ForwardMode) else "rev"
+            rows.append(row)
+            print(f"gradient mode rule: {row}")
+    return {"forward_mode_max_params": FORWARD_MODE_MAX_PARAMS, "iterations": steps, "rows": rows}

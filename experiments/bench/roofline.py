@@ -166,5 +166,5 @@ def roofline_result(cost, forward, numba: list) -> dict:
     }
     if numba:
         best_numba = max(r["steps_per_s"] for r in numba)
-        measured["numba_step_ns_per_core"] = cores / best_numba * 1e9
+        measured["numba_best_step_ns_per_core"] = cores / best_numba * 1e9
     return measured
