@@ -16,8 +16,9 @@ from tuning.tuner import Method, StepInfo
 from wmrjax._infra.devices import replicate
 from wmrjax._infra.named import Named
 
-# the most parameters for which forward mode is the faster one; reverse mode above
-# (docs/performance.md, "2026-12-25: the gradient mode by rule")
+# the most parameters for which forward mode tunes faster, its compile included; reverse
+# mode above (docs/performance.md, "2026-12-25: a lean Numba model, and the gradient mode
+# by rule")
 FORWARD_MODE_MAX_PARAMS = 8
 
 
@@ -62,15 +63,17 @@ class ForwardMode(GradMode, name="fwd"):
 @dataclasses.dataclass(frozen=True)
 class AutoMode(GradMode, name="auto"):
     """Forward mode for at most `FORWARD_MODE_MAX_PARAMS` parameters, reverse mode for more:
-    the faster of the two at the tuner's batch sizes, as measured (docs/performance.md,
-    "2026-12-25: the gradient mode by rule")."""
+    the mode whose compile and default run of steps take less time, as measured on 2 CPU
+    cores (docs/performance.md, "2026-12-25: a lean Numba model, and the gradient mode by
+    rule"; `python -m experiments.benchmark` measures it anew)."""
 
     def for_size(self, n_params: int) -> GradMode:
         return ForwardMode() if n_params <= FORWARD_MODE_MAX_PARAMS else ReverseMode()
 
     def value_and_grad(self, loss):
         def by_size(theta, batch):
-            return self.for_size(theta.size).value_and_grad(loss)(theta, batch)
+            n_params = sum(leaf.size for leaf in jax.tree.leaves(theta))
+            return self.for_size(n_params).value_and_grad(loss)(theta, batch)
 
         return by_size
 
@@ -79,7 +82,8 @@ def grad_mode_line(grad_mode: GradMode | str, n_params: int) -> str:
     """What the log says of the gradient: the mode used for `n_params` parameters, and why."""
     grad_mode = GradMode.of(grad_mode)
     used = grad_mode.for_size(n_params)
-    kind = {ForwardMode: "forward mode", ReverseMode: "reverse mode"}.get(type(used), repr(used))
+    kinds = ((ForwardMode, "forward mode"), (ReverseMode, "reverse mode"))
+    kind = next((name for cls, name in kinds if isinstance(used, cls)), repr(used))
     if isinstance(grad_mode, AutoMode):
         why = (
             f"--grad-mode auto: forward mode up to {FORWARD_MODE_MAX_PARAMS} parameters, "

@@ -153,8 +153,9 @@ def tune(
         fl_before = user_metrics(costs_of(params0, heldout, fl_objective))
         print(format_baseline(fl_before, names), flush=True)
 
-    grad_mode = GradMode.of(config.optimizer.grad_mode).for_size(space.size)
+    grad_mode = None  # the gradient tuner's mode, --grad-mode auto resolved
     if config.method in ("gradient", "both"):
+        grad_mode = GradMode.of(config.optimizer.grad_mode).for_size(space.size)
         print(grad_mode_line(config.optimizer.grad_mode, space.size), flush=True)
     histories, finals, bests, archives = {}, {}, {}, {}
     for method, iterations in methods(config, objective, box, pool, ranges):
@@ -254,7 +255,7 @@ def tune(
         "methods": results,
         "comparison": comparison,
         "wall_time_s": time.perf_counter() - started,
-        "grad_mode": grad_mode.shorthand(),  # the gradient tuner's, --grad-mode auto resolved
+        "grad_mode": None if grad_mode is None else grad_mode.shorthand() or repr(grad_mode),
         "versions": {
             "python": platform.python_version(),
             "jax": jax.__version__,
