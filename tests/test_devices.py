@@ -26,6 +26,7 @@ devices.CPU_CHUNK = 2 if {devices} > 1 else 10**9
 if {devices} > 1:
     assert "shard_map" in str(jax.make_jaxpr(eleven_loss)(w.Gains.paper(), eleven))
 grad_eleven = jax.jit(jax.grad(eleven_loss))(w.Gains.paper(), eleven)
+devices.CPU_CHUNK = 10**9  # the search below in one pass per device
 import optax
 from wmrjax.search.scenario_space import paper_box
 from wmrjax.search.worst_case import Attack, ascent_step, gradient_search
