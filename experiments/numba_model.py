@@ -85,7 +85,7 @@ def available() -> bool:
 def _scalar(fn):
     """fn compiled by Numba, in float64 with IEEE semantics (no fastmath), and inlined into
     its callers (without it, the calls between these small functions cost the full form
-    a quarter of its speed: docs/performance.md); Python without Numba."""
+    14–21 % of its speed: docs/performance.md); Python without Numba."""
     return fn if numba is None else numba.njit(fastmath=False, cache=True, inline="always")(fn)
 
 
@@ -174,28 +174,24 @@ def _arguments(p, t, phased):
 
 
 @_scalar
+def _sines(a):
+    """The sines of a 7-tuple of angles, rad."""
+    return (
+        np.sin(a[0]),
+        np.sin(a[1]),
+        np.sin(a[2]),
+        np.sin(a[3]),
+        np.sin(a[4]),
+        np.sin(a[5]),
+        np.sin(a[6]),
+    )
+
+
+@_scalar
 def _sin_cos(a):
     """(sines, cosines) of a 7-tuple of angles, rad."""
-    return (
-        (
-            np.sin(a[0]),
-            np.sin(a[1]),
-            np.sin(a[2]),
-            np.sin(a[3]),
-            np.sin(a[4]),
-            np.sin(a[5]),
-            np.sin(a[6]),
-        ),
-        (
-            np.cos(a[0]),
-            np.cos(a[1]),
-            np.cos(a[2]),
-            np.cos(a[3]),
-            np.cos(a[4]),
-            np.cos(a[5]),
-            np.cos(a[6]),
-        ),
-    )
+    cosines = (np.cos(a[0]), np.cos(a[1]), np.cos(a[2]), np.cos(a[3]))
+    return _sines(a), cosines + (np.cos(a[4]), np.cos(a[5]), np.cos(a[6]))
 
 
 @_scalar
@@ -330,15 +326,7 @@ def _derivative(t, state, p, g):
     """Closed-loop rates of the 9-tuple state at t, as a 9-tuple (numpy_model.derivative):
     the full form, every signal's sine and the robots' constants computed anew."""
     a = _arguments(p, t, True)
-    sn = (
-        np.sin(a[0]),
-        np.sin(a[1]),
-        np.sin(a[2]),
-        np.sin(a[3]),
-        np.sin(a[4]),
-        np.sin(a[5]),
-        np.sin(a[6]),
-    )
+    sn = _sines(a)
     # the disturbance's cosines (3, 4) enter no signal: the full form skips them
     cs = (np.cos(a[0]), np.cos(a[1]), np.cos(a[2]), 0.0, 0.0, np.cos(a[5]), np.cos(a[6]))
     return _rates(state, _signals(p, t, sn, cs), _constants(p), g)
