@@ -93,8 +93,9 @@ class OptimizerConfig:
     grad_mode: str = option(
         "auto",
         "how the gradient is taken: rev (reverse mode), fwd (forward mode, one tangent per "
-        "parameter), auto (forward mode for few parameters, reverse mode otherwise, the "
-        "faster of the two as measured; the log says which; docs/performance.md)",
+        "parameter), auto (forward mode up to 8 parameters, reverse mode above: the one "
+        "that tunes faster, compile included, as measured; the log says which; "
+        "docs/performance.md)",
         choices=("rev", "fwd", "auto"),
     )
 
