@@ -111,7 +111,7 @@ def mode_rule(size: str) -> dict:
                     f"{name}_tuning_s": compile_s + steps * run_s,
                 }
             row["faster"] = "fwd" if row["fwd_tuning_s"] < row["rev_tuning_s"] else "rev"
-            row["rule"] = "fwd" if isinstance(AutoMode().for_size(n), ForwardMode) else "rev"
+            row["rule"] = AutoMode().for_size(n).shorthand()
             rows.append(row)
             print(f"gradient mode rule: {row}")
     return {"forward_mode_max_params": FORWARD_MODE_MAX_PARAMS, "iterations": steps, "rows": rows}
