@@ -21,8 +21,19 @@ probability p that a uniform draw does, so that it needs 1/p draws on average). 
 worst_case.json, worst_theta.json (the worst scenario's free leaves) and
 worst_case.png (its slips beside the nominal ones, and the trajectory under
 it) to --out.
+
+    python -m experiments.worst_case --margin [--families LIST] [--margin-max RHO]
+                                     [--margin-resolution DRHO] [--budget N] ...
+
+With --margin, in place of the falsification: the robustness margin on each slip
+family (`wmrjax.search.margin`: slips as sinusoids, knot profiles, patches), the
+largest slip magnitude ρ (m/s) at which a search of --budget rollouts (uniform draws,
+then gradient ascent from the worst, seed --first-seed) finds no divergence, by
+bisection on ρ up to --margin-max. An upper bound, as good as its attack. Writes
+margin.json.
 """
 
+import functools
 import math
 import time
 
@@ -53,11 +64,13 @@ QUICK = {
     "error_start": 1.0,
 }
 WRITES = ("worst_case.json", "worst_theta.json", "worst_case.png")
+MARGIN_WRITES = ("margin.json",)
 
 
 def build_parser():
     """The command line of `python -m experiments.worst_case`."""
     from wmrjax.registry import SPACES
+    from wmrjax.search.margin import FAMILIES
     from wmrjax.search.worst_case import OBJECTIVES
 
     parser = make_parser("python -m experiments.worst_case", __doc__.split("\n\n")[2])
@@ -94,6 +107,25 @@ def build_parser():
     add("--error-start", type=float, default=3.0, help="s, ISE counts from here")
     add("--settle", type=float, default=10.0, help="s, max ‖e‖ counts from here")
     add(
+        "--margin",
+        action="store_true",
+        help="instead of the falsification: the robustness margin ρ of each of --families "
+        "(the largest slip magnitude at which a search of --budget rollouts at seed "
+        "--first-seed finds no divergence, by bisection; an upper bound), to margin.json",
+    )
+    add(
+        "--families",
+        default=",".join(FAMILIES),
+        help=f"--margin: comma-separated subset of {tuple(FAMILIES)}",
+    )
+    add("--margin-max", type=float, default=8.0, help="--margin: m/s, the largest ρ searched")
+    add(
+        "--margin-resolution",
+        type=float,
+        default=0.05,
+        help="--margin: m/s, the bisection stops at a bracket this wide",
+    )
+    add(
         "--quick",
         action="store_true",
         help=f"a smoke test, not a result: sets {_quick_text()} (a flag given on the command "
@@ -125,20 +157,37 @@ def _parse(parser, argv):
     return args
 
 
-def _settings(args, parser):
-    methods = tuple(m for m in args.methods.split(",") if m)
-    if not methods or set(methods) - set(METHODS):
-        parser.error(f"--methods must be a comma-separated subset of {METHODS}, got {args.methods}")
+def _settings(args, parser) -> tuple[str, ...]:
+    """The methods of the falsification, or with --margin the families."""
     for name in ("budget", "seeds", "restarts", "popsize"):
         if getattr(args, name) < 1:
             parser.error(f"--{name} must be >= 1, got {getattr(args, name)}")
-    if "cmaes" in methods and args.budget < args.popsize:
-        parser.error(f"--budget {args.budget} buys no CMA-ES generation of {args.popsize}")
     if not (args.lr > 0 and args.threshold > 0 and args.dt > 0 and args.t_final > args.dt):
         parser.error("--lr, --threshold and --dt must be > 0, and --t-final > --dt")
     if not 0 <= args.error_start < args.t_final or not 0 <= args.settle < args.t_final:
         parser.error("--error-start and --settle must lie in [0, --t-final)")
+    if args.margin:
+        return _families(args, parser)
+    methods = tuple(m for m in args.methods.split(",") if m)
+    if not methods or set(methods) - set(METHODS):
+        parser.error(f"--methods must be a comma-separated subset of {METHODS}, got {args.methods}")
+    if "cmaes" in methods and args.budget < args.popsize:
+        parser.error(f"--budget {args.budget} buys no CMA-ES generation of {args.popsize}")
     return methods
+
+
+def _families(args, parser) -> tuple[str, ...]:
+    """--margin's families, after its checks."""
+    from wmrjax.search.margin import FAMILIES
+
+    families = tuple(f for f in args.families.split(",") if f)
+    if not families or set(families) - set(FAMILIES):
+        parser.error(f"--families must be a comma-separated subset of {tuple(FAMILIES)}")
+    if args.budget < 2 * args.restarts:
+        parser.error(f"--margin needs --budget >= 2 × --restarts ({2 * args.restarts})")
+    if not 0 < args.margin_resolution < args.margin_max < math.inf:
+        parser.error("--margin needs 0 < --margin-resolution < --margin-max < inf")
+    return families
 
 
 def _count(rollouts: int | None) -> str:
@@ -228,6 +277,9 @@ def main(argv=None) -> dict:
 
     controller = controller_from_flag(parser, args.controller)
     params = params_from_flag(parser, controller, args.gains)
+    if args.margin:
+        out = checked_out(parser, args, "worst_case", MARGIN_WRITES)
+        return _margin_run(args, methods, controller, params, out)
     out = checked_out(parser, args, "worst_case", WRITES)
     quick = {name: getattr(args, name) for name in QUICK} if args.quick else None
     if quick:
@@ -333,6 +385,69 @@ def main(argv=None) -> dict:
     print(f"outputs: {out}", flush=True)
     after_run("the plot worst_case.png", draw)
     return result
+
+
+def _margin_run(args, families, controller, params, out) -> dict:
+    """--margin: each family's margin, printed and written to margin.json."""
+    import jax
+
+    from tuning.outputs import write_json
+    from wmrjax import CostConfig, Settings
+    from wmrjax.search.margin import FAMILIES, margin, margin_report
+    from wmrjax.search.worst_case import Attack
+
+    started = time.perf_counter()
+    if args.quick:
+        print(f"--quick, a smoke test and not a result: {_quick_text()}", flush=True)
+    cost = CostConfig(error_start=args.error_start, settle=args.settle)
+    settings = Settings(dt=args.dt, t_final=args.t_final, cost=cost)
+    attack = Attack(args.objective, controller, params, settings)
+    margins = {}
+    for name in families:
+        family = FAMILIES[name]()
+        line = functools.partial(_probe_line, name, args.quiet)
+        found = margin(
+            attack,
+            family,
+            jax.random.PRNGKey(args.first_seed),
+            budget=args.budget,
+            rho_max=args.margin_max,
+            resolution=args.margin_resolution,
+            restarts=args.restarts,
+            lr=args.lr,
+            done=line,
+        )
+        if found.diverged_at is None:
+            where = f"≥ {found.rho:.4g} m/s (no divergence found up to --margin-max)"
+        else:
+            where = f"{found.rho:.4g} m/s (a divergence found at {found.diverged_at:.4g} m/s)"
+        searches = f"{len(found.probes)} searches of {args.budget} rollouts"
+        print(f"{name}: margin ρ {where}; {searches}", flush=True)
+        margins[name] = margin_report(found, family)
+    result = {
+        "controller": repr(controller),
+        "params": controller.space().to_dict(params),
+        "objective": args.objective,
+        "budget_per_rho": args.budget,
+        "seed": args.first_seed,
+        "rho_max": args.margin_max,
+        "resolution": args.margin_resolution,
+        "quick": {name: getattr(args, name) for name in QUICK} if args.quick else None,
+        "settings": {k: v for k, v in vars(args).items() if k not in ("out",)},
+        "margins": margins,
+        "wall_time_s": time.perf_counter() - started,
+        "backend": jax.default_backend(),
+        "devices": jax.device_count(),
+    }
+    write_json(out / "margin.json", result)
+    print(f"outputs: {out}", flush=True)
+    return result
+
+
+def _probe_line(family: str, quiet: bool, probe) -> None:
+    if not quiet:
+        what = "diverged" if probe.diverged else f"no divergence (worst {probe.worst:.4g})"
+        print(f"  {family} ρ = {probe.rho:.4g} m/s: {what}, {probe.rollouts:.0f} rollouts")
 
 
 if __name__ == "__main__":

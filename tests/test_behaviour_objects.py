@@ -144,7 +144,7 @@ def test_the_registry_lists_the_names_and_builds_the_objects():
     assert KINEMATIC_LAWS["point"] == w.LookAheadLaw()
     assert dict(PLANTS) == {"paper": w.PaperPlant(), "lagrangian": w.LagrangianPlant()}
     assert dict(SATURATIONS) == {"hard": w.HardSaturation(), "smooth": w.SmoothSaturation()}
-    assert sorted(SPACES) == ["broad", "knots", "paper_box"]
+    assert sorted(SPACES) == ["broad", "knots", "paper_box", "patches"]
     parser = optimize.build_parser()
     (grad_mode,) = [a for a in parser._actions if a.dest == "grad_mode"]
     assert list(grad_mode.choices) == list(GradMode.named()) == ["rev", "fwd", "auto"]

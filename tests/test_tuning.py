@@ -1,6 +1,7 @@
 """Smoke tests of `python -m tuning.optimize` at tiny sizes."""
 
 import csv
+import functools
 import json
 import re
 import subprocess
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 from helpers import run_optimize
 
+import tuning.margins
 import wmrjax as w
 from experiments import pareto
 from tuning import harness, optimize
@@ -18,6 +20,7 @@ from tuning.evaluation import METRICS, named_scenarios
 from tuning.gradient import loss_and_grad
 from tuning.objective import Batch, Floors, Objective, Weights, batch_costs
 from wmrjax import CostConfig, Gains, RobotParams, sample_scenarios
+from wmrjax.search.margin import FAMILIES, margin
 
 TINY = [
     "--batch-size",
@@ -57,10 +60,16 @@ def test_help_exits_zero():
 
 
 @pytest.mark.slow
-def test_tiny_gradient_run_lowers_loss_and_writes_everything(tmp_path):
+def test_tiny_gradient_run_lowers_loss_and_writes_everything(tmp_path, monkeypatch):
     out = tmp_path / "run"
     with_plots = [arg for arg in TINY if arg != "--no-plots"]
-    result = optimize.main([*with_plots, "--iterations", "4", "--fixed-batch", "--out", str(out)])
+    # --margin's searches at a smoke test's size: one family, 2 bisection steps of 8 rollouts
+    monkeypatch.setattr(tuning.margins, "FAMILIES", {"patches": FAMILIES["patches"]})
+    cheap = functools.partial(margin, budget=8, restarts=2, resolution=4.0)
+    monkeypatch.setattr(tuning.margins, "margin", cheap)
+    argv = [*with_plots, "--iterations", "4", "--fixed-batch", "--margin", "--family-size", "2"]
+    argv += ["--out", str(out)]
+    result = optimize.main(argv)
     for name in (
         "config.json",
         "history.csv",
@@ -104,6 +113,13 @@ def test_tiny_gradient_run_lowers_loss_and_writes_everything(tmp_path):
     assert references["Gains.paper()"]["whole_error"] == average["whole_error"]["before"]
     pareto.plot(out / "pareto.png", [{"weight": 3.5, **point}], references, 3.5)
     assert (out / "pareto.png").stat().st_size > 10_000
+    for family, report in run["families"].items():  # the families it did not train on
+        assert list(report["per_scenario"]) == [f"{family}_0", f"{family}_1"]
+        assert set(report["average"]) == set(METRICS) and set(report["worst"]) > set(METRICS)
+    assert set(run["families"]) == {"knots", "patches"}
+    for found in (saved["margin_initial_gains"]["patches"], run["margin"]["patches"]):
+        assert [p["rho"] for p in found["probes"]][:1] == [8.0] and len(found["probes"]) <= 2
+        assert found["rho"] in (0.0, 4.0, 8.0) and found["bounded"] == (found["rho"] < 8.0)
 
 
 @pytest.mark.slow
@@ -576,7 +592,7 @@ OLD_CONFIG_JSON = {
 ADDED_SINCE = {
     **{"adversary_cost_rate": 0.02, "adversary_check_restarts": 4},
     **{"adversary_check_steps": 40, "time_budget": None, "optuna_sampler": "tpe"},
-    **{"optuna_steps": 30, "optuna_trials": 4},
+    **{"optuna_steps": 30, "optuna_trials": 4, "margin": False, "family_size": 16},
 }
 
 
@@ -610,7 +626,14 @@ def _argv(settings: dict) -> list[str]:
 # a value off the default for every option, and the options it needs beside it
 OFF_DEFAULT = {
     **{"controller": "fl", "method": "both", "iterations": 7, "batch_size": 3, "pool_size": 9},
-    **{"heldout_size": 2, "seed": 4, "heldout_seed": 5, "learning_rate": 0.2, "lr_final": 0.5},
+    **{
+        "heldout_size": 2,
+        "family_size": 3,
+        "seed": 4,
+        "heldout_seed": 5,
+        "learning_rate": 0.2,
+        "lr_final": 0.5,
+    },
     **{"clip_norm": 2.0, "average_fraction": 0.5, "robust": "adversarial"},
     **{"adversary_steps": 3, "adversary_step_size": 0.1, "adversary_share": 0.5},
     **{"adversary_cost_rate": 0.05, "adversary_check_restarts": 3, "adversary_check_steps": 4},
@@ -625,6 +648,7 @@ OFF_DEFAULT = {
     **{"init_gains": "g.json", "bounds": False, "eval_every": 3, "checkpoint_every": 0},
     **{"cmaes_generations": 4, "cmaes_sigma": 0.5, "cmaes_popsize": 6, "float32": True},
     **{"optuna_sampler": "gp", "optuna_steps": 5, "optuna_trials": 3, "time_budget": 30.0},
+    "margin": True,
     **{"plots": False, "out": "dir"},
 }
 NEEDS = {

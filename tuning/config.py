@@ -225,6 +225,12 @@ class DataConfig:
         64, "training scenarios drawn once, batches taken from them (their references once)"
     )
     heldout_size: int = option(16, "held-out scenarios, evaluated with the named ones")
+    family_size: int = option(
+        16,
+        "held-out scenarios drawn from each slip family that the run does not train on "
+        "(tuning.families: knot profiles, slip patches), reported apart at dt/4 and never "
+        "used to choose the gains; 0: none",
+    )
     seed: int = option(0, "seed of the training batches and of CMA-ES")
     heldout_seed: int | None = option(None, "held-out seed", default_text="seed + 1000")
     ranges: dict | None = option(
@@ -377,6 +383,13 @@ class TuneConfig:
         default_text="none: every iteration",
         metavar="S",
     )
+    margin: bool = option(
+        False,
+        "after tuning, report the robustness margin of the initial and the returned gains "
+        "on each slip family (wmrjax.search.margin: the largest slip magnitude at which a "
+        "search of 2048 rollouts per magnitude finds no divergence; at the run's settings, "
+        "minutes per family) in result.json",
+    )
     float32: bool = option(False, "run in float32 instead of float64")
     compile_cache: bool = option(
         True, "compiled code kept on disk (wmrjax._infra.compile_cache)", cli=False
@@ -444,7 +457,8 @@ SUBCONFIGS = {  # TuneConfig's field -> its sub-config class
 }
 # the flat names, in the order of --help and of config.json (as before the sub-configs)
 KEYS = (
-    *("controller", "method", "iterations", "batch_size", "pool_size", "heldout_size", "seed"),
+    *("controller", "method", "iterations", "batch_size", "pool_size", "heldout_size"),
+    *("family_size", "seed"),
     *("heldout_seed", "learning_rate", "lr_final", "clip_norm", "average_fraction", "robust"),
     *("adversary_steps", "adversary_step_size", "adversary_share", "adversary_cost_rate"),
     *("adversary_check_restarts", "adversary_check_steps"),
@@ -452,7 +466,8 @@ KEYS = (
     *("error_start", "settle", "barrier_width", "ranges", "scenario"),
     *("accept_failed_identification", "scenario_spread", "export", "ros_node", "t_final", "dt"),
     *("torque_limit", "adaptation", "kinematic_law", "saturation", "plant", "fixed_batch"),
-    *("grad_mode", "init_gains", "bounds", "eval_every", "time_budget", "checkpoint_every"),
+    *("grad_mode", "init_gains", "bounds", "eval_every", "time_budget", "margin"),
+    "checkpoint_every",
     *("cmaes_generations", "cmaes_sigma", "cmaes_popsize"),
     *("optuna_sampler", "optuna_steps", "optuna_trials", "float32", "plots"),
     *("compile_cache", "out", "version"),
@@ -504,6 +519,7 @@ POSITIVE = (
 )
 NONNEGATIVE = (
     "heldout_size",
+    "family_size",
     "error_start",
     "barrier_width",
     "lr_final",

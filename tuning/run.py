@@ -23,8 +23,10 @@ from tuning.evaluation import (
     mean_of_defined,
     user_metrics,
 )
+from tuning.families import family_reports, family_sets, family_warnings, format_families
 from tuning.gradient import GradMode, grad_mode_line
 from tuning.harness import run
+from tuning.margins import format_margins, margins
 from tuning.objective import batch_loss, reference_settings
 from tuning.outputs import write_history, write_json
 from tuning.preflight import (
@@ -177,7 +179,14 @@ def tune(
         archives[method.name] = archive
 
     fine_before = user_metrics(reference)
+    families = family_sets(config)  # reported apart, never chosen on (tuning.families)
+    if families is not None:
+        family_before = user_metrics(costs_of(params0, families.batch, objective, fine_settings))
     results, returned, fine_reports = {}, {}, {}
+    margins_before = None  # --margin: the initial gains', computed once
+    if config.margin:
+        print("--margin: the initial gains' robustness margins", flush=True)
+        margins_before = margins(config, objective, params0)
     for name, final in finals.items():
         final_eval = heldout_eval(final)
         if config.robust == "adversarial":  # its own criterion (tuning.robust_choice)
@@ -217,6 +226,12 @@ def tune(
             "wall_time_s": histories[name][-1]["elapsed_s"],
             "skipped_updates": histories[name][-1]["skipped"],
         }
+        results[name]["margin"] = margins(config, objective, params) if config.margin else None
+        results[name]["families"] = None
+        if families is not None:
+            family_after = costs_of(params, families.batch, objective, fine_settings)
+            reports = family_reports(families, family_before, user_metrics(family_after))
+            results[name]["families"] = reports
         returned[name], fine_reports[name] = params, fine_report
         gains = stem(name, finals)
         space.save(params, out / f"{gains}.json")
@@ -227,7 +242,13 @@ def tune(
         print(format_worst(fine_report))
         print(format_scenarios(fine_report))
         print(format_dt_check(name, check))
+        if families is not None:
+            print(format_families(name, results[name]["families"], config.dt / 4))
+        if config.margin:
+            print(format_margins(name, margins_before, results[name]["margin"]), flush=True)
         warnings += warning_lines(name, selection, worse)
+        if families is not None:
+            warnings += family_warnings(name, results[name]["families"])
 
     comparison = None
     if len(finals) == 2:
@@ -253,6 +274,7 @@ def tune(
             None if fl_before is None else {m: mean_of_defined(v) for m, v in fl_before.items()}
         ),
         "methods": results,
+        "margin_initial_gains": margins_before,  # None without --margin
         "comparison": comparison,
         "wall_time_s": time.perf_counter() - started,
         "grad_mode": None if grad_mode is None else grad_mode.shorthand() or repr(grad_mode),

@@ -32,7 +32,7 @@ from wmrjax.control.protocol import Controller
 from wmrjax.control.robust import Robust
 from wmrjax.control.saturation import Saturation
 from wmrjax.model.plants import Plant
-from wmrjax.search.scenario_space import ScenarioSpace, broad, knot_box, paper_box
+from wmrjax.search.scenario_space import ScenarioSpace, broad, knot_box, paper_box, patch_box
 
 
 class NameTable(Mapping):
@@ -66,6 +66,7 @@ KINEMATIC_LAWS = NameTable(KinematicLaw)  # "paper", "point"
 SPACES: dict[str, Callable[[], ScenarioSpace]] = {  # experiments.worst_case --space
     "paper_box": paper_box,
     "knots": knot_box,
+    "patches": patch_box,
     "broad": broad,
 }
 

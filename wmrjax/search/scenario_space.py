@@ -19,7 +19,7 @@ import numpy as np
 from jax import Array
 
 from wmrjax.model.robot import INERTIAL_FIELDS, RobotParams
-from wmrjax.model.scenario import Scenario, paper_scenario, with_knots
+from wmrjax.model.scenario import Scenario, float_array, paper_scenario, with_knots
 from wmrjax.params.space import ParamSpace, Positive, Real, path_name
 
 
@@ -121,6 +121,26 @@ def knot_box(count: int = 13, step: float = 1.0, bound: float = 2.0) -> Scenario
     zero = jnp.zeros_like(paper.slip.bias)
     quiet = paper._replace(slip=paper.slip._replace(bias=zero, amp=zero))
     return ScenarioSpace(with_knots(quiet, count, step), {"slip.knots": Real(-bound, bound)})
+
+
+PATCH_RAMP = 0.2  # s, each edge of a slip patch (smooth, so that the ascent moves the window)
+
+
+def patch_box(bound: float = 2.0) -> ScenarioSpace:
+    """The paper's scenario with its slips replaced by one patch: a constant slip on every
+    channel, |value| ≤ bound m/s, switched on at 2–9 s and off at 3–11 s (a window that
+    ends before it starts is no slip), each edge a `PATCH_RAMP` smoothstep (6 entries);
+    the template has no slip (each value 0)."""
+    paper = paper_scenario()
+    zero = jnp.zeros_like(paper.slip.bias)
+    window = {"ramp": float_array(PATCH_RAMP), "t_off": float_array(10.0)}
+    quiet = paper._replace(slip=paper.slip._replace(bias=zero, amp=zero, **window))
+    domains = {
+        "slip.bias": Real(-bound, bound),  # m/s
+        "slip.t_on": Real(2.0, 9.0),  # s
+        "slip.t_off": Real(3.0, 11.0),  # s
+    }
+    return ScenarioSpace(quiet, domains)
 
 
 def broad() -> ScenarioSpace:

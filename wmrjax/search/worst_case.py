@@ -110,7 +110,7 @@ def ascent_step(attack: Attack, space: ScenarioSpace, optimizer):
     """(thetas, opt_state) -> (thetas, opt_state, value, diverged): one projected step
     up the surrogate (`projected_ascent`), each row of thetas (n, size) its own
     restart; value and diverged are those at the thetas before the step. Jitted, its
-    outputs replicated over the devices: from `replicate`d points, every step runs the
+    outputs replicated over the devices: from `ascent_start`'s points, every step runs the
     one compiled program."""
 
     def total(thetas):
@@ -160,9 +160,10 @@ def ascent_of_each(attack: Attack, space: ScenarioSpace, optimizer):
     return step
 
 
-def _ascent_start(optimizer, thetas):
+def ascent_start(optimizer, thetas):
     """(thetas, optimizer.init(thetas)) replicated over the devices, where an ascent step
-    puts its outputs: every step, the first too, runs the one compiled program."""
+    puts its outputs: every step, the first too, runs the one compiled program. Start a
+    loop of your own over `ascent_step` or `ascent_of_each` from it."""
     return replicate((thetas, optimizer.init(thetas)))
 
 
@@ -177,7 +178,7 @@ def worst_of_each(step, optimizer, space: ScenarioSpace, params, key: Array, res
         raise ValueError(f"need restarts >= 1 and steps >= 1, got {restarts} and {steps}")
     m = jax.tree.leaves(params)[0].shape[0]
     thetas = jnp.broadcast_to(space.sample(key, restarts), (m, restarts, space.size))
-    thetas, opt_state = _ascent_start(optimizer, thetas)
+    thetas, opt_state = ascent_start(optimizer, thetas)
     worst, diverged = np.full(m, -np.inf), np.zeros(m, dtype=bool)
     for _ in range(steps):
         thetas, opt_state, value, lost = step(params, thetas, opt_state)
@@ -251,7 +252,7 @@ def gradient_search(
             "lower the restarts"
         )
     thetas = space.sample(key, restarts)
-    thetas, opt_state = _ascent_start(optimizer, thetas)
+    thetas, opt_state = ascent_start(optimizer, thetas)
     started, rows = time.perf_counter(), []
     for k in range(steps):
         before = np.asarray(thetas)
@@ -317,7 +318,7 @@ def gradient_cost_ratio(evaluate, step, optimizer, space, key, restarts: int, re
     here (a search then times no compilation): how many rollouts a value-and-gradient
     costs."""
     thetas = space.sample(key, restarts)
-    thetas, opt_state = _ascent_start(optimizer, thetas)
+    thetas, opt_state = ascent_start(optimizer, thetas)
     jax.block_until_ready(evaluate(thetas))
     thetas, opt_state, *_ = jax.block_until_ready(step(thetas, opt_state))
 
