@@ -37,6 +37,7 @@ FL = "FL, Gains.paper()"
 WRITES = ("pareto.json", "pareto.png", "weight_*/*")  # weight_*: the tuning runs' directories
 QUICK = [  # seconds-long tuning runs: for the tests
     *("--iterations", "2", "--batch-size", "2", "--pool-size", "4", "--heldout-size", "1"),
+    *("--family-size", "0"),
     *("--t-final", "2.5", "--error-start", "1.0", "--eval-every", "2", "--checkpoint-every", "0"),
 ]
 

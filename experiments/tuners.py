@@ -34,7 +34,13 @@ SCHEDULED = Path(__file__).resolve().parents[1] / "docs" / "examples" / "schedul
 PROBLEMS = {"paper": "robust", "scheduled": f"{SCHEDULED}:ScheduledRobust"}
 METHODS = ("gradient", "cmaes", "tpe", "gp")  # gradient first: its time sets the others' budget
 QUICK = dict(  # tiny runs: the pipeline end to end, not a measurement
-    t_final=2.0, error_start=1.0, batch_size=2, pool_size=4, heldout_size=2, iterations=4
+    t_final=2.0,
+    error_start=1.0,
+    batch_size=2,
+    pool_size=4,
+    heldout_size=2,
+    iterations=4,
+    family_size=0,
 )
 UNBOUNDED = 100_000  # iterations of a method that the time budget stops
 QUICK_ITERATIONS = 3  # with --quick: those of every method but the gradient's

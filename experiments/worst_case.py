@@ -111,7 +111,9 @@ def build_parser():
         action="store_true",
         help="instead of the falsification: the robustness margin ρ of each of --families "
         "(the largest slip magnitude at which a search of --budget rollouts at seed "
-        "--first-seed finds no divergence, by bisection; an upper bound), to margin.json",
+        "--first-seed finds no divergence, by bisection; an upper bound), to margin.json; "
+        "--space, --methods, --seeds, --threshold and --popsize do not apply, and --lr "
+        "steps in the family's coordinates at ρ = 2 m/s",
     )
     add(
         "--families",
@@ -178,13 +180,17 @@ def _settings(args, parser) -> tuple[str, ...]:
 
 def _families(args, parser) -> tuple[str, ...]:
     """--margin's families, after its checks."""
-    from wmrjax.search.margin import FAMILIES
+    from wmrjax.search.margin import ASCENT_COST, FAMILIES, ascent_steps
 
     families = tuple(f for f in args.families.split(",") if f)
     if not families or set(families) - set(FAMILIES):
         parser.error(f"--families must be a comma-separated subset of {tuple(FAMILIES)}")
-    if args.budget < 2 * args.restarts:
-        parser.error(f"--margin needs --budget >= 2 × --restarts ({2 * args.restarts})")
+    if ascent_steps(args.budget, args.restarts) < 1:
+        parser.error(
+            f"--margin: --budget {args.budget} buys no ascent step of --restarts "
+            f"{args.restarts} after its {args.budget // 2} uniform draws ({ASCENT_COST:g} "
+            "rollouts a restart's step)"
+        )
     if not 0 < args.margin_resolution < args.margin_max < math.inf:
         parser.error("--margin needs 0 < --margin-resolution < --margin-max < inf")
     return families
@@ -397,8 +403,9 @@ def _margin_run(args, families, controller, params, out) -> dict:
     from wmrjax.search.worst_case import Attack
 
     started = time.perf_counter()
-    if args.quick:
-        print(f"--quick, a smoke test and not a result: {_quick_text()}", flush=True)
+    quick = {name: getattr(args, name) for name in QUICK} if args.quick else None
+    if quick:
+        print(f"--quick, a smoke test and not a result: {_quick_text(quick)}", flush=True)
     cost = CostConfig(error_start=args.error_start, settle=args.settle)
     settings = Settings(dt=args.dt, t_final=args.t_final, cost=cost)
     attack = Attack(args.objective, controller, params, settings)
@@ -432,7 +439,7 @@ def _margin_run(args, families, controller, params, out) -> dict:
         "seed": args.first_seed,
         "rho_max": args.margin_max,
         "resolution": args.margin_resolution,
-        "quick": {name: getattr(args, name) for name in QUICK} if args.quick else None,
+        "quick": quick,
         "settings": {k: v for k, v in vars(args).items() if k not in ("out",)},
         "margins": margins,
         "wall_time_s": time.perf_counter() - started,

@@ -143,6 +143,7 @@ def test_optuna_needs_a_box_for_every_parameter():
 
 TINY = [
     *("--method", "optuna", "--batch-size", "2", "--pool-size", "2", "--heldout-size", "1"),
+    *("--family-size", "0"),  # the families' report: tests/test_tuning.py
     *("--t-final", "1.0", "--error-start", "0.5", "--eval-every", "1", "--no-plots"),
 ]
 

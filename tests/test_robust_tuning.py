@@ -29,7 +29,7 @@ from wmrjax import CostConfig, Gains, Robust, SampleRanges, Settings, gain_space
 from wmrjax.model.scenario import slip_at
 
 TINY = [  # a run of seconds: 2 scenarios a step, 2.5 s rollouts
-    *("--batch-size", "2", "--pool-size", "4", "--heldout-size", "1"),
+    *("--batch-size", "2", "--pool-size", "4", "--heldout-size", "1", "--family-size", "0"),
     *("--t-final", "2.5", "--error-start", "1.0", "--eval-every", "2"),
     *("--no-plots", "--no-compile-cache"),
 ]

@@ -29,6 +29,8 @@ TINY = [
     "4",
     "--heldout-size",
     "1",
+    "--family-size",  # the families' report: its own test below sets its size
+    "0",
     "--t-final",
     "2.5",
     "--error-start",
@@ -63,9 +65,10 @@ def test_help_exits_zero():
 def test_tiny_gradient_run_lowers_loss_and_writes_everything(tmp_path, monkeypatch):
     out = tmp_path / "run"
     with_plots = [arg for arg in TINY if arg != "--no-plots"]
-    # --margin's searches at a smoke test's size: one family, 2 bisection steps of 8 rollouts
+    # --margin's searches at a smoke test's size: one family, at most 2 searches of 8 draws
+    # and 2 ascent steps of 1 restart (16 rollouts)
     monkeypatch.setattr(tuning.margins, "FAMILIES", {"patches": FAMILIES["patches"]})
-    cheap = functools.partial(margin, budget=8, restarts=2, resolution=4.0)
+    cheap = functools.partial(margin, budget=16, restarts=1, resolution=4.0)
     monkeypatch.setattr(tuning.margins, "margin", cheap)
     argv = [*with_plots, "--iterations", "4", "--fixed-batch", "--margin", "--family-size", "2"]
     argv += ["--out", str(out)]
@@ -119,7 +122,8 @@ def test_tiny_gradient_run_lowers_loss_and_writes_everything(tmp_path, monkeypat
     assert set(run["families"]) == {"knots", "patches"}
     for found in (saved["margin_initial_gains"]["patches"], run["margin"]["patches"]):
         assert [p["rho"] for p in found["probes"]][:1] == [8.0] and len(found["probes"]) <= 2
-        assert found["rho"] in (0.0, 4.0, 8.0) and found["bounded"] == (found["rho"] < 8.0)
+        assert all(p["rollouts"] <= 16 for p in found["probes"])
+        assert set(found["probes"][0]["theta"]) == {"slip.bias", "slip.t_on", "slip.t_off"}
 
 
 @pytest.mark.slow
@@ -265,6 +269,8 @@ def _write(path, text):
         (lambda d: ["--settle", "30"], "--settle 30.0 must be in"),
         (lambda d: ["--batch-size", "9", "--pool-size", "8"], "larger than --pool-size"),
         (lambda d: ["--lr", "inf"], "--lr must be finite"),
+        (lambda d: ["--train-families", "waves=0.5"], "--train-families takes FAMILY=FRACTION"),
+        (lambda d: ["--train-families", "knots=0.001"], "leaves a family or the ranges no"),
         (lambda d: ["--iterations", "0"], "--iterations must be"),
         (lambda d: ["--resume"], "--resume needs --out"),
         (lambda d: ["--t-final", "0.0005", "--error-start", "0", "--settle", "0"], "one step"),
@@ -593,6 +599,7 @@ ADDED_SINCE = {
     **{"adversary_cost_rate": 0.02, "adversary_check_restarts": 4},
     **{"adversary_check_steps": 40, "time_budget": None, "optuna_sampler": "tpe"},
     **{"optuna_steps": 30, "optuna_trials": 4, "margin": False, "family_size": 16},
+    "train_families": None,
 }
 
 
@@ -648,7 +655,7 @@ OFF_DEFAULT = {
     **{"init_gains": "g.json", "bounds": False, "eval_every": 3, "checkpoint_every": 0},
     **{"cmaes_generations": 4, "cmaes_sigma": 0.5, "cmaes_popsize": 6, "float32": True},
     **{"optuna_sampler": "gp", "optuna_steps": 5, "optuna_trials": 3, "time_budget": 30.0},
-    "margin": True,
+    **{"margin": True, "train_families": "patches=0.25"},
     **{"plots": False, "out": "dir"},
 }
 NEEDS = {
@@ -704,6 +711,7 @@ def test_tune_is_a_library_function_on_the_users_objects(tmp_path):
         batch_size=2,
         pool_size=2,
         heldout_size=1,
+        family_size=0,
         t_final=1.0,
         error_start=0.5,
         eval_every=1,

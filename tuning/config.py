@@ -231,6 +231,15 @@ class DataConfig:
         "(tuning.families: knot profiles, slip patches), reported apart at dt/4 and never "
         "used to choose the gains; 0: none",
     )
+    train_families: str | None = option(
+        None,
+        "train on a mixture too: comma-separated FAMILY=FRACTION of tuning.families.UNSEEN "
+        "(knots, patches), the fraction of the training pool drawn from each family at its "
+        "report's slip magnitude, the rest from the ranges; the report then marks those "
+        "families as trained on, e.g. patches=0.25",
+        default_text="none: the ranges only",
+        metavar="SPEC",
+    )
     seed: int = option(0, "seed of the training batches and of CMA-ES")
     heldout_seed: int | None = option(None, "held-out seed", default_text="seed + 1000")
     ranges: dict | None = option(
@@ -386,9 +395,9 @@ class TuneConfig:
     margin: bool = option(
         False,
         "after tuning, report the robustness margin of the initial and the returned gains "
-        "on each slip family (wmrjax.search.margin: the largest slip magnitude at which a "
-        "search of 2048 rollouts per magnitude finds no divergence; at the run's settings, "
-        "minutes per family) in result.json",
+        "on each slip family (wmrjax.search.margin: the largest slip magnitude at which its "
+        "default search finds no divergence; at the run's settings, minutes per family) in "
+        "result.json; not with --scenario",
     )
     float32: bool = option(False, "run in float32 instead of float64")
     compile_cache: bool = option(
@@ -458,7 +467,7 @@ SUBCONFIGS = {  # TuneConfig's field -> its sub-config class
 # the flat names, in the order of --help and of config.json (as before the sub-configs)
 KEYS = (
     *("controller", "method", "iterations", "batch_size", "pool_size", "heldout_size"),
-    *("family_size", "seed"),
+    *("family_size", "train_families", "seed"),
     *("heldout_seed", "learning_rate", "lr_final", "clip_norm", "average_fraction", "robust"),
     *("adversary_steps", "adversary_step_size", "adversary_share", "adversary_cost_rate"),
     *("adversary_check_restarts", "adversary_check_steps"),
@@ -543,6 +552,8 @@ def _problem(config: "TuneConfig") -> str | None:
             bound = "> 0" if name in POSITIVE else ">= 0"
             return f"{flag(name)} must be finite and {bound}, got {value}"
     data, output = config.data, config.output
+    if config.margin and data.scenario is not None:
+        return "--margin searches slips of the paper's scenario: not with --scenario"
     if config.robust == "adversarial" and data.scenario is not None:
         return "--robust adversarial searches the slips of --ranges' box: not with --scenario"
     if output.export is not None:

@@ -1,14 +1,24 @@
-"""The scenarios of a run: the held-out set, the training pool, and the batches drawn
-from the pool."""
+"""The scenarios of a run: the held-out set, the training pool, the batches drawn from
+the pool, and the draws of the slip families reported apart (`tuning.families`)."""
 
 import jax
 import jax.numpy as jnp
 
 from tuning.config import TuneConfig
 from tuning.evaluation import heldout_set
+from tuning.families import (
+    SEED_OFFSET,
+    UNSEEN,
+    FamilySets,
+    concatenated,
+    mixture,
+    pool_counts,
+    with_knot_leaves,
+)
 from tuning.objective import Batch, Objective, batch_costs, reference_settings
 from wmrjax import SampleRanges, Scenario, sample_scenarios, stack_scenarios, torque_limited
 from wmrjax.identification.spread import draws_around, load_identified
+from wmrjax.search.margin import FAMILIES
 
 
 def limited(config: TuneConfig, scenarios: Scenario) -> Scenario:
@@ -29,7 +39,7 @@ def scenario_sets(
     pool_key, heldout_key = jax.random.PRNGKey(data.seed), jax.random.PRNGKey(heldout_seed)
     if data.scenario is None:
         names, heldout = heldout_set(heldout_seed, data.heldout_size, ranges)
-        pool = sample_scenarios(pool_key, data.pool_size, ranges)
+        pool = training_pool(config, pool_key, ranges)
     else:
         scenario, spread = load_identified(
             data.scenario, accept_failed=data.accept_failed_identification
@@ -62,3 +72,35 @@ def training_batches(config: TuneConfig, pool: Scenario, params0, objective: Obj
         return Batch(*jax.tree.map(lambda x: x[index], (pool, reference)), index)
 
     return train_batch
+
+
+def training_pool(config: TuneConfig, key, ranges) -> Scenario:
+    """The training pool: `--pool-size` draws from the ranges, or with --train-families
+    that fraction of them drawn from each family (at its `UNSEEN` ρ, keys folded from
+    `key`), the rest from the ranges, every scenario with the knots' leaves."""
+    data = config.data
+    fractions = mixture(data.train_families)
+    if not fractions:
+        return sample_scenarios(key, data.pool_size, ranges)
+    counts = pool_counts(fractions, data.pool_size)
+    parts = [sample_scenarios(key, data.pool_size - sum(counts.values()), ranges)]
+    for index, (name, count) in enumerate(counts.items()):
+        draw_key = jax.random.fold_in(key, index + 1)
+        parts.append(FAMILIES[name]().sample(draw_key, count, UNSEEN[name]))
+    return concatenated([with_knot_leaves(part) for part in parts])
+
+
+def family_sets(config: TuneConfig) -> FamilySets | None:
+    """The run's `FamilySets`, under its torque limit; None with --family-size 0 or with
+    --scenario (the families vary the paper's scenario, not an identified robot's)."""
+    data = config.data
+    if data.family_size == 0 or data.scenario is not None:
+        return None
+    key = jax.random.PRNGKey(data.seed + SEED_OFFSET)
+    names, parts = {}, []
+    for index, (name, rho) in enumerate(UNSEEN.items()):
+        drawn = FAMILIES[name]().sample(jax.random.fold_in(key, index), data.family_size, rho)
+        parts.append(with_knot_leaves(drawn))
+        names[name] = [f"{name}_{i}" for i in range(data.family_size)]
+    trained = set(mixture(data.train_families))
+    return FamilySets(names, limited(config, concatenated(parts)), trained)

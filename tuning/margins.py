@@ -12,17 +12,22 @@ from wmrjax.search.worst_case import Attack
 OBJECTIVE = "ise"  # what the ascent raises between the draws and a divergence
 
 
-def margins(config: TuneConfig, objective: Objective, params) -> dict:
-    """{family: `margin_report`} of `params` on every family of `FAMILIES`: the default
-    search (2048 rollouts per ρ, ρ up to 8 m/s, to 0.05 m/s), seeded by the run's seed,
-    of rollouts as the run's (plant, saturation, dt, horizon, cost), the family's
-    template under the run's --torque-limit."""
+def margins(config: TuneConfig, objective: Objective, params, log=print) -> dict:
+    """{family: `margin_report`} of `params` on every family of `FAMILIES`: `margin`'s
+    default search, seeded by the run's seed, of rollouts as the run's (plant,
+    saturation, dt, horizon, cost), on the family's template under the run's
+    --torque-limit; log: a line per search."""
     attack = Attack(OBJECTIVE, objective.controller, params, objective.settings)
     key, found = jax.random.PRNGKey(config.data.seed), {}
     for name, make in FAMILIES.items():
         family = make()
         base = limited(config, family.space.template)
-        found[name] = margin_report(margin(attack, family, key, base=base), family)
+
+        def line(probe, name=name):
+            what = "diverged" if probe.diverged else "no divergence"
+            log(f"  {name} ρ = {probe.rho:.4g} m/s: {what}")
+
+        found[name] = margin_report(margin(attack, family, key, base=base, done=line), family)
     return found
 
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from tuning.bayesian import missing
 from tuning.config import OBJECT, TuneConfig, flag
+from tuning.families import check_mixture
 from wmrjax._infra.named import Named
 from wmrjax._infra.validation import check_component
 from wmrjax.control.protocol import Controller
@@ -111,9 +112,11 @@ def preflight(config: TuneConfig, controller: Controller, params0) -> None:
     controller from params0 (a config whose presets are not yet applied): the
     controller itself (`check_controller`), its settings, params0, the export of
     parameters of params0's shape (node name and values), --scenario's
-    identification, and what --method optuna needs (its packages, a finite box)."""
+    identification, --train-families' mixture, and what --method optuna needs (its
+    packages, a finite box)."""
     check_controller(controller, params0)
     check_applies(config, controller)
+    check_mixture(config)
     if config.method == "optuna":
         check_optuna(config, controller.space())
     output, data = config.output, config.data

@@ -14,7 +14,7 @@ from tuning.assembly import methods, objective_of
 from tuning.cli import AFTER_RUN_FAILED, output_dir
 from tuning.comparison import compare_tuners
 from tuning.config import TuneConfig
-from tuning.datasets import scenario_sets, training_batches
+from tuning.datasets import family_sets, scenario_sets, training_batches
 from tuning.dt_check import dt_check
 from tuning.evaluation import (
     compare,
@@ -23,7 +23,7 @@ from tuning.evaluation import (
     mean_of_defined,
     user_metrics,
 )
-from tuning.families import family_reports, family_sets, family_warnings, format_families
+from tuning.families import family_reports, family_warnings, format_families
 from tuning.gradient import GradMode, grad_mode_line
 from tuning.harness import run
 from tuning.margins import format_margins, margins
@@ -183,10 +183,6 @@ def tune(
     if families is not None:
         family_before = user_metrics(costs_of(params0, families.batch, objective, fine_settings))
     results, returned, fine_reports = {}, {}, {}
-    margins_before = None  # --margin: the initial gains', computed once
-    if config.margin:
-        print("--margin: the initial gains' robustness margins", flush=True)
-        margins_before = margins(config, objective, params0)
     for name, final in finals.items():
         final_eval = heldout_eval(final)
         if config.robust == "adversarial":  # its own criterion (tuning.robust_choice)
@@ -226,7 +222,6 @@ def tune(
             "wall_time_s": histories[name][-1]["elapsed_s"],
             "skipped_updates": histories[name][-1]["skipped"],
         }
-        results[name]["margin"] = margins(config, objective, params) if config.margin else None
         results[name]["families"] = None
         if families is not None:
             family_after = costs_of(params, families.batch, objective, fine_settings)
@@ -244,11 +239,21 @@ def tune(
         print(format_dt_check(name, check))
         if families is not None:
             print(format_families(name, results[name]["families"], config.dt / 4))
-        if config.margin:
-            print(format_margins(name, margins_before, results[name]["margin"]), flush=True)
         warnings += warning_lines(name, selection, worse)
         if families is not None:
             warnings += family_warnings(name, results[name]["families"])
+
+    margins_before = None  # --margin: after the gains are saved, as the searches take minutes
+    if config.margin:
+        log = (lambda line: None) if quiet else print
+        print("--margin: the robustness margins of the initial gains", flush=True)
+        margins_before = margins(config, objective, params0, log)
+    for name, params in returned.items():
+        results[name]["margin"] = None
+        if config.margin:
+            print(f"[{name}] --margin: the robustness margins of the returned gains", flush=True)
+            results[name]["margin"] = margins(config, objective, params, log)
+            print(format_margins(name, margins_before, results[name]["margin"]), flush=True)
 
     comparison = None
     if len(finals) == 2:

@@ -14,7 +14,6 @@ same draws, and ρ is an argument of the compiled rollouts: one compile serves t
 whole bisection.
 """
 
-import functools
 import math
 from collections.abc import Callable
 from typing import NamedTuple
@@ -25,19 +24,16 @@ import numpy as np
 import optax
 from jax import Array
 
-from wmrjax._infra.devices import chunk_size, map_chunks, replicated
+from wmrjax._infra.devices import map_chunks
+from wmrjax._infra.numerics import finite_or_none
 from wmrjax.params.space import Real
 from wmrjax.search.scenario_space import ScenarioSpace, knot_box, paper_box, patch_box
-from wmrjax.search.worst_case import (
-    Attack,
-    ascent_start,
-    attack_scores,
-    gradient_cost_ratio,
-    projected_ascent,
-)
-from wmrjax.sim.rollout import rollout_batch
+from wmrjax.search.worst_case import Attack, ascent_start, scored, surrogate_step
 
 CHUNK = 256  # uniform draws evaluated per call
+# rollouts that a restart's value-and-gradient counts as: fixed, not measured, so that a
+# seed's search is the same everywhere (it took the time of 3.9-7.8 rollouts here)
+ASCENT_COST = 4.0
 
 
 class SlipFamily(NamedTuple):
@@ -90,6 +86,9 @@ class SlipFamily(NamedTuple):
             )
         if not (math.isfinite(self.reference) and self.reference > 0):
             raise ValueError(f"{self.name}: reference must be > 0 m/s, got {self.reference}")
+        straddle = [n for n in self.scaled if not domains[n].low <= 0 <= domains[n].high]
+        if straddle:  # else the box at ρ would not hold the boxes below it
+            raise ValueError(f"{self.name}: the boxes of {straddle} must hold 0")
 
 
 def sinusoids() -> SlipFamily:
@@ -120,8 +119,8 @@ class Probe(NamedTuple):
     Attributes:
         rho: m/s.
         diverged: whether the search found a divergence.
-        rollouts: what it spent (a value-and-gradient counts as its cost in rollouts);
-            a search stops at its first divergence.
+        rollouts: what it spent, a restart's ascent step counted as `ASCENT_COST`
+            rollouts; a search stops at its first divergence (`probe`).
         worst: the largest value of the attack's objective over its healthy rollouts
             (-inf if none).
         theta: (size,) the point of the divergence found (the first), else of the worst
@@ -146,14 +145,12 @@ class Margin(NamedTuple):
         diverged_at: m/s, the smallest ρ at which one was found; None if none was, up
             to rho_max (the margin is then at least rho_max).
         probes: every `Probe`, in the order run.
-        cost_ratio: rollouts per value-and-gradient, measured at the start.
     """
 
     family: str
     rho: float
     diverged_at: float | None
     probes: tuple[Probe, ...]
-    cost_ratio: float
 
 
 class Searcher(NamedTuple):
@@ -162,7 +159,7 @@ class Searcher(NamedTuple):
     Attributes:
         evaluate: (thetas (n, size), ρ) -> (value, surrogate, diverged), each (n,).
         step: (thetas, opt_state, ρ) -> (thetas, opt_state, value, diverged): one
-            projected ascent step of every row (`projected_ascent`), value and diverged
+            projected ascent step of every row (`surrogate_step`), value and diverged
             at the rows before it.
         optimizer: the ascent's optax transformation.
     """
@@ -173,50 +170,47 @@ class Searcher(NamedTuple):
 
 
 def searcher(attack: Attack, family: SlipFamily, lr: float = 0.2, base=None) -> Searcher:
-    """The `Searcher` of `attack` over `family` (Adam at step `lr`, in θ's units; base:
-    the scenario whose leaves the family sets, default its template)."""
+    """The `Searcher` of `attack` over `family` (Adam at step `lr`, in the reference
+    coordinates θ; base: the scenario whose leaves the family sets, default its
+    template)."""
     family.check()
 
     def scores(thetas, rho):
-        scenarios = jax.vmap(lambda theta: family.scenario(theta, rho, base))(thetas)
-        costs = rollout_batch(attack.controller, attack.params, scenarios, attack.settings).costs
-        value, surrogate = attack_scores(costs, attack)
-        return value, surrogate, costs.diverged
+        return scored(attack, jax.vmap(lambda theta: family.scenario(theta, rho, base))(thetas))
 
     optimizer = optax.adam(lr)
-
-    @functools.partial(jax.jit, out_shardings=replicated())
-    def step(thetas, opt_state, rho):
-        def total(thetas):
-            value, surrogate, diverged = scores(thetas, rho)
-            return jnp.sum(surrogate), (value, diverged)
-
-        ascend = projected_ascent(total, optimizer, family.space.project)
-        thetas, opt_state, (value, diverged) = ascend(thetas, opt_state)
-        return thetas, opt_state, value, diverged
-
-    return Searcher(jax.jit(scores), step, optimizer)
+    return Searcher(
+        jax.jit(scores), surrogate_step(scores, optimizer, family.space.project), optimizer
+    )
 
 
-def probe(search: Searcher, family: SlipFamily, rho: float, draws, budget, restarts, cost_ratio):
-    """The search at ρ (m/s): the uniform `draws` (n, size) first (half the budget), then
-    projected ascent from the `restarts` of them with the highest surrogate for as many
-    steps as the rest of `budget` rollouts buys; it stops at the first divergence."""
+def ascent_steps(budget: int, restarts: int) -> int:
+    """The ascent steps of a `probe` of `budget` rollouts: the half that the uniform draws
+    leave, at `ASCENT_COST` rollouts per restart and step."""
+    return int((budget - budget // 2) // (restarts * ASCENT_COST))
+
+
+def probe(search: Searcher, rho: float, draws, restarts: int, steps: int) -> Probe:
+    """The search at ρ (m/s): the uniform `draws` (n, size), evaluated together (a
+    divergence among them ends the probe after all n), then `steps` projected ascent
+    steps from the `restarts` of them with the highest surrogate, which stop at the
+    first step that finds a divergence. Every rollout counts 1, every restart's step
+    `ASCENT_COST`."""
     rho_arg = jnp.asarray(rho, dtype=jnp.result_type(float))
     value, surrogate, diverged = map_chunks(lambda t: search.evaluate(t, rho_arg), draws, CHUNK)
     spent, found = float(len(draws)), _found(draws, value, diverged)
-    if diverged.any():
+    if found.diverged:
         return Probe(rho, True, spent, found.worst, found.theta)
     starts = np.argsort(-np.nan_to_num(surrogate, nan=-np.inf), kind="stable")[:restarts]
     thetas, opt_state = ascent_start(search.optimizer, jnp.asarray(draws[starts]))
-    for _ in range(int((budget - spent) // (restarts * cost_ratio))):
+    for _ in range(steps):
         before = np.asarray(thetas)
         thetas, opt_state, value, lost = search.step(thetas, opt_state, rho_arg)
-        spent += restarts * cost_ratio
+        spent += len(starts) * ASCENT_COST
         found = found.joined(_found(before, np.asarray(value), np.asarray(lost)))
         if found.diverged:
-            return Probe(rho, True, spent, found.worst, found.theta)
-    return Probe(rho, False, spent, found.worst, found.theta)
+            break
+    return Probe(rho, found.diverged, spent, found.worst, found.theta)
 
 
 class _Found(NamedTuple):
@@ -257,43 +251,37 @@ def margin(
 
     Searches ρ = rho_max first; if that finds a divergence, bisects [0, rho_max] until
     the bracket is at most `resolution` m/s wide. Each ρ gets a `probe` of `budget`
-    rollouts from the same `budget // 2` uniform draws (seeded by `key`) and
-    `restarts` ascents (Adam, step `lr`); base: the scenario whose leaves the family sets
-    (default its template; e.g. the template under a torque limit); done: called with
-    each `Probe` as it ends (a progress display). A controller that diverges at every ρ
-    gets margin 0.
+    rollouts: the same `budget // 2` uniform draws (seeded by `key`), then
+    `ascent_steps(budget, restarts)` steps of `restarts` ascents (Adam, step `lr`).
+    base: the scenario whose leaves the family sets (default its template; e.g. the
+    template under a torque limit); done: called with each `Probe` as it ends (a
+    progress display). A controller that diverges at every ρ gets margin 0. The same
+    key gives the same margin on every machine.
 
     Raises:
-        ValueError: for a budget below 2 × restarts, restarts < 1, rho_max ≤ 0 or a
-            resolution outside (0, rho_max).
+        ValueError: for a budget that buys no ascent step, rho_max ≤ 0 or a resolution
+            outside (0, rho_max).
     """
-    if restarts < 1 or budget < 2 * restarts:
-        raise ValueError(f"need restarts >= 1 and budget >= 2·restarts, got {restarts}, {budget}")
+    if restarts < 1 or ascent_steps(budget, restarts) < 1:
+        raise ValueError(
+            f"a budget of {budget} rollouts buys no ascent step of {restarts} restarts after "
+            f"its {budget // 2} uniform draws ({ASCENT_COST:g} rollouts a restart's step): "
+            f"raise the budget to at least {2 * math.ceil(restarts * ASCENT_COST)}"
+        )
     if not (0 < resolution < rho_max < math.inf):
         raise ValueError(f"need 0 < resolution < rho_max, got {resolution} and {rho_max}")
     search = searcher(attack, family, lr, base)
     draws = np.asarray(family.space.sample(key, budget // 2))
-    rho_arg = jnp.asarray(family.reference, dtype=jnp.result_type(float))
-    # compiled here, before any search: every chunk of the draws has one size
-    search.evaluate(draws[: chunk_size(len(draws), CHUNK)], rho_arg)
-    cost_ratio = gradient_cost_ratio(
-        lambda t: search.evaluate(t, rho_arg)[0],
-        lambda t, s: search.step(t, s, rho_arg),
-        search.optimizer,
-        family.space,
-        key,
-        restarts,
-    )
-    probes = []
+    steps, probes = ascent_steps(budget, restarts), []
 
     def diverges(rho):
-        probes.append(probe(search, family, rho, draws, budget, restarts, cost_ratio))
+        probes.append(probe(search, rho, draws, restarts, steps))
         if done is not None:
             done(probes[-1])
         return probes[-1].diverged
 
     low, high = bisect(diverges, rho_max, resolution)
-    return Margin(family.name, low, high, tuple(probes), cost_ratio)
+    return Margin(family.name, low, high, tuple(probes))
 
 
 def bisect(diverges: Callable[[float], bool], rho_max: float, resolution: float):
@@ -312,6 +300,9 @@ def bisect(diverges: Callable[[float], bool], rho_max: float, resolution: float)
 def margin_report(found: Margin, family: SlipFamily) -> dict:
     """`found` as JSON-ready values: each probe's θ as the family's free leaves at its ρ
     (`SlipFamily.leaves`), and "bounded": whether a divergence was found at all."""
-    probes = [{**p._asdict(), "theta": family.leaves(p.theta, p.rho)} for p in found.probes]
+    probes = [
+        {**p._asdict(), "worst": finite_or_none(p.worst), "theta": family.leaves(p.theta, p.rho)}
+        for p in found.probes
+    ]
     report = {**found._asdict(), "probes": probes}
     return {**report, "bounded": found.diverged_at is not None}

@@ -129,7 +129,7 @@ PATCH_RAMP = 0.2  # s, each edge of a slip patch (smooth, so that the ascent mov
 def patch_box(bound: float = 2.0) -> ScenarioSpace:
     """The paper's scenario with its slips replaced by one patch: a constant slip on every
     channel, |value| ≤ bound m/s, switched on at 2–9 s and off at 3–11 s (a window that
-    ends before it starts is no slip), each edge a `PATCH_RAMP` smoothstep (6 entries);
+    ends before it starts is no slip), each edge a `PATCH_RAMP` smoothstep (5 entries);
     the template has no slip (each value 0)."""
     paper = paper_scenario()
     zero = jnp.zeros_like(paper.slip.bias)

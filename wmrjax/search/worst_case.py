@@ -71,18 +71,27 @@ def attack_scores(costs: Costs, attack: Attack) -> tuple[Array, Array]:
     return value, surrogate
 
 
-def _costs(attack: Attack, space: ScenarioSpace, thetas: Array) -> Costs:
-    scenarios = jax.vmap(space.scenario)(thetas)
-    return rollout_batch(attack.controller, attack.params, scenarios, attack.settings).costs
+def scored(attack: Attack, scenarios) -> tuple[Array, Array, Array]:
+    """(value, surrogate, diverged), each (n,), of the attack's rollouts of a batch of n
+    scenarios (`attack_scores`)."""
+    costs = rollout_batch(attack.controller, attack.params, scenarios, attack.settings).costs
+    value, surrogate = attack_scores(costs, attack)
+    return value, surrogate, costs.diverged
+
+
+def _scores(attack: Attack, space: ScenarioSpace):
+    """thetas (n, size) -> `scored` of their scenarios."""
+    return lambda thetas: scored(attack, jax.vmap(space.scenario)(thetas))
 
 
 def evaluator(attack: Attack, space: ScenarioSpace):
     """thetas (n, size) -> (value (n,), diverged (n,)), jitted."""
+    scores = _scores(attack, space)
 
     @jax.jit
     def evaluate(thetas):
-        costs = _costs(attack, space, thetas)
-        return attack_scores(costs, attack)[0], costs.diverged
+        value, _, diverged = scores(thetas)
+        return value, diverged
 
     return evaluate
 
@@ -113,15 +122,22 @@ def ascent_step(attack: Attack, space: ScenarioSpace, optimizer):
     outputs replicated over the devices: from `ascent_start`'s points, every step runs the
     one compiled program."""
 
-    def total(thetas):
-        costs = _costs(attack, space, thetas)
-        value, surrogate = attack_scores(costs, attack)
-        return jnp.sum(surrogate), (value, costs.diverged)
+    return surrogate_step(_scores(attack, space), optimizer, space.project)
 
-    ascend = projected_ascent(total, optimizer, space.project)
+
+def surrogate_step(scores, optimizer, project):
+    """(thetas, opt_state, *args) -> (thetas, opt_state, value, diverged): one projected
+    step up the summed surrogate of scores(thetas, *args) -> (value, surrogate, diverged)
+    (`projected_ascent`); value and diverged at the thetas before the step. Jitted, its
+    outputs replicated over the devices (start from `ascent_start`)."""
 
     @functools.partial(jax.jit, out_shardings=replicated())
-    def step(thetas, opt_state):
+    def step(thetas, opt_state, *args):
+        def total(thetas):
+            value, surrogate, diverged = scores(thetas, *args)
+            return jnp.sum(surrogate), (value, diverged)
+
+        ascend = projected_ascent(total, optimizer, project)
         thetas, opt_state, (value, diverged) = ascend(thetas, opt_state)
         return thetas, opt_state, value, diverged
 
