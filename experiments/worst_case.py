@@ -33,7 +33,6 @@ bisection on ρ up to --margin-max. An upper bound, as good as its attack. Write
 margin.json.
 """
 
-import functools
 import math
 import time
 
@@ -399,7 +398,7 @@ def _margin_run(args, families, controller, params, out) -> dict:
 
     from tuning.outputs import write_json
     from wmrjax import CostConfig, Settings
-    from wmrjax.search.margin import FAMILIES, margin, margin_report
+    from wmrjax.search.margin import FAMILIES, margin, margin_report, probe_line
     from wmrjax.search.worst_case import Attack
 
     started = time.perf_counter()
@@ -412,7 +411,7 @@ def _margin_run(args, families, controller, params, out) -> dict:
     margins = {}
     for name in families:
         family = FAMILIES[name]()
-        line = functools.partial(_probe_line, name, args.quiet)
+        line = None if args.quiet else (lambda probe, name=name: print(probe_line(name, probe)))
         found = margin(
             attack,
             family,
@@ -449,12 +448,6 @@ def _margin_run(args, families, controller, params, out) -> dict:
     write_json(out / "margin.json", result)
     print(f"outputs: {out}", flush=True)
     return result
-
-
-def _probe_line(family: str, quiet: bool, probe) -> None:
-    if not quiet:
-        what = "diverged" if probe.diverged else f"no divergence (worst {probe.worst:.4g})"
-        print(f"  {family} ρ = {probe.rho:.4g} m/s: {what}, {probe.rollouts:.0f} rollouts")
 
 
 if __name__ == "__main__":

@@ -120,11 +120,11 @@ def family_reports(sets: FamilySets, before: dict, after: dict) -> dict:
             {m: v[kept] for m, v in b.items()},
             {m: v[kept] for m, v in a.items()},
         )
-        everything = compare(names, b, a)  # the divergences, and which
-        report["diverged"], report["worst"]["diverged"] = (
-            everything["diverged"],
-            everything["worst"]["diverged"],
-        )
+        runs = {"before": b["diverged"], "after": a["diverged"]}
+        report["diverged"] = {k: int(lost.sum()) for k, lost in runs.items()}
+        report["worst"]["diverged"] = {
+            k: [n for n, gone in zip(names, lost, strict=True) if gone] for k, lost in runs.items()
+        }
         reports[family] = {**report, "trained_on": family in sets.trained}
     return reports
 

@@ -6,7 +6,7 @@ import jax
 from tuning.config import TuneConfig
 from tuning.datasets import limited
 from tuning.objective import Objective
-from wmrjax.search.margin import FAMILIES, margin, margin_report
+from wmrjax.search.margin import FAMILIES, margin, margin_report, probe_line
 from wmrjax.search.worst_case import Attack
 
 OBJECTIVE = "ise"  # what the ascent raises between the draws and a divergence
@@ -24,8 +24,7 @@ def margins(config: TuneConfig, objective: Objective, params, log=print) -> dict
         base = limited(config, family.space.template)
 
         def line(probe, name=name):
-            what = "diverged" if probe.diverged else "no divergence"
-            log(f"  {name} ρ = {probe.rho:.4g} m/s: {what}")
+            log(probe_line(name, probe))
 
         found[name] = margin_report(margin(attack, family, key, base=base, done=line), family)
     return found

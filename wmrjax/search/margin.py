@@ -75,8 +75,8 @@ class SlipFamily(NamedTuple):
         return self.space.to_dict(self.space.to_params(theta * self.factors(rho)))
 
     def check(self) -> None:
-        """ValueError unless every scaled leaf is a `Real` leaf of the space and the
-        reference is a finite ρ > 0."""
+        """ValueError unless every scaled leaf is a `Real` leaf of the space whose box
+        holds 0, and the reference is a finite ρ > 0."""
         domains = dict(zip(self.space.leaf_names, self.space.domains, strict=True))
         bad = [n for n in self.scaled if not isinstance(domains.get(n), Real)]
         if bad or not self.scaled:
@@ -295,6 +295,12 @@ def bisect(diverges: Callable[[float], bool], rho_max: float, resolution: float)
         middle = (low + high) / 2
         low, high = (low, middle) if diverges(middle) else (middle, high)
     return low, high
+
+
+def probe_line(family: str, probe: Probe) -> str:
+    """A `Probe` in one line of a progress display."""
+    what = "diverged" if probe.diverged else f"no divergence (worst {probe.worst:.4g})"
+    return f"  {family} ρ = {probe.rho:.4g} m/s: {what}, {probe.rollouts:.0f} rollouts"
 
 
 def margin_report(found: Margin, family: SlipFamily) -> dict:
